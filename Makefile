@@ -1,0 +1,37 @@
+# The two commands: `make demo` and `make test`. Each creates .venv when missing.
+PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+OUT    ?= out
+
+.PHONY: demo test test-slow lint typecheck bench vectors clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[plot,dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/tilenet workspace --out $(OUT)/workspace
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck: $(STAMP)
+	$(BIN)/mypy
+
+test: lint typecheck
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+bench: $(STAMP)
+	@mkdir -p $(OUT)/bench
+	for b in bench/*.py; do $(BIN)/python $$b --out $(OUT)/bench || exit 1; done
+
+clean:
+	rm -rf $(VENV) $(OUT) build *.egg-info

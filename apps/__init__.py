@@ -1,0 +1,1 @@
+"""apps: the command-line programs (the only package that prints)."""

@@ -1,0 +1,45 @@
+"""The ``tilenet`` console script: one argparse parser, one module per subcommand.
+
+Each subcommand module exposes ``register(subparsers)`` which adds its parser and
+sets ``func`` (``(argparse.Namespace) -> int``) as the parser default. Usage
+errors exit with code 2 and a one-line message, as argparse does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# Subcommand modules, in the order they appear in --help.
+COMMANDS: tuple[str, ...] = ("apps.workspace_cmd",)
+
+
+class UsageError(Exception):
+    """A bad option value found after parsing; reported in one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tilenet", description="Tools for an interconnected robotic tile array."
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except UsageError as exc:
+        parser.exit(2, f"tilenet {args.command}: error: {exc}\n")
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""firmware_proto: the tile wire protocol (sans-I/O core) and its Link layer."""

@@ -1,0 +1,1 @@
+"""sim: simulated bus, motors, surface physics and the virtual array."""
