@@ -13,12 +13,30 @@ Contract
 * :meth:`receive` returns the next chunk of received bytes that ends with the
   0x00 delimiter — normally exactly one frame. If more than ``max_frame`` bytes
   arrive without a delimiter the accumulated bytes are returned as they are
-  (no delimiter at the end), so the decoder sees and counts the oversized run;
-  nothing is silently thrown away. Cancelling a pending ``receive`` loses no
-  bytes: they are returned by the next call.
+  (exactly ``max_frame`` bytes, no delimiter at the end), so the decoder sees and
+  counts the oversized run; nothing is silently thrown away. Cancelling a pending
+  ``receive`` loses no bytes: they are returned by the next call.
 * :meth:`close` is idempotent. After it, ``send``/``receive`` raise
   :class:`LinkClosed`. If the transport fails underneath (device unplugged, peer
-  closed), they raise :class:`LinkBroken` with the cause chained.
+  closed), they raise :class:`LinkBroken` with the cause chained. Complete chunks
+  that arrived before the failure are still returned first; an unterminated tail
+  (a frame cut off by the failure) is not returned as a chunk — it would merge with
+  the first frame after a reconnection — but handed over in
+  :attr:`LinkBroken.pending`.
+
+Error tree
+----------
+::
+
+    LinkError                    every Link failure; ``url`` names the endpoint
+    ├── LinkUnavailable          could not be opened
+    │   ├── PortNotFound         no such device / connection refused
+    │   ├── PortBusy             another process holds it (exclusive open)
+    │   ├── PortPermissionDenied the OS refused access (udev group, permissions)
+    │   └── BadLinkURL           malformed URL; ``expected`` gives the form
+    │       └── UnknownLinkScheme  no factory for the scheme; ``known`` lists them
+    ├── LinkClosed               used after this side called close()
+    └── LinkBroken               failed underneath (unplugged, peer closed); cause chained
 """
 
 from __future__ import annotations
@@ -27,7 +45,18 @@ import abc
 
 from firmware_proto.constants import MAX_FRAME_WIRE_BYTES
 
-__all__ = ["Link", "LinkBroken", "LinkClosed", "LinkError", "LinkUnavailable"]
+__all__ = [
+    "BadLinkURL",
+    "Link",
+    "LinkBroken",
+    "LinkClosed",
+    "LinkError",
+    "LinkUnavailable",
+    "PortBusy",
+    "PortNotFound",
+    "PortPermissionDenied",
+    "UnknownLinkScheme",
+]
 
 
 class LinkError(Exception):
@@ -42,12 +71,52 @@ class LinkUnavailable(LinkError):
     """The endpoint could not be opened (missing, busy, permission, bad URL)."""
 
 
+class PortNotFound(LinkUnavailable):
+    """No device at the path (unplugged, wrong name) or nobody listening on the socket."""
+
+
+class PortBusy(LinkUnavailable):
+    """The port is held by another process (we open exclusively)."""
+
+
+class PortPermissionDenied(LinkUnavailable):
+    """The OS refused to open the device (e.g. user not in the ``dialout`` group)."""
+
+
+class BadLinkURL(LinkUnavailable):
+    """The URL is malformed. ``expected`` states the accepted form."""
+
+    def __init__(self, url: str, message: str, *, expected: str) -> None:
+        self.expected = expected
+        super().__init__(url, f"{message}; expected {expected}")
+
+
+class UnknownLinkScheme(BadLinkURL):
+    """No factory is registered for the URL's scheme. ``known`` lists those that are."""
+
+    def __init__(self, url: str, scheme: str, known: tuple[str, ...]) -> None:
+        self.scheme = scheme
+        self.known = known
+        super().__init__(
+            url,
+            f"unknown link scheme {scheme!r}",
+            expected="a device path or one of " + ", ".join(f"{k}://" for k in known),
+        )
+
+
 class LinkClosed(LinkError):
     """Used after :meth:`Link.close` was called by this side."""
 
 
 class LinkBroken(LinkError):
-    """The transport failed underneath (peer closed, device gone); cause chained."""
+    """The transport failed underneath (peer closed, device gone); cause chained.
+
+    ``pending`` holds the bytes of an unterminated frame received before the failure.
+    """
+
+    def __init__(self, url: str, message: str, *, pending: bytes = b"") -> None:
+        self.pending = pending
+        super().__init__(url, message)
 
 
 class Link(abc.ABC):

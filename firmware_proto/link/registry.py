@@ -1,0 +1,109 @@
+"""Open a Link by URL: a registry of URL schemes.
+
+* A plain device path, ``serial://`` and ``socket://`` open a
+  :class:`~firmware_proto.link.serial_link.SerialLink` (``reconnect=True`` wraps it in a
+  :class:`~firmware_proto.link.reconnect.ReconnectingLink`).
+* Other schemes come from :func:`register_scheme` (in-process) or from the entry-point
+  group ``firmware_proto.links``: each entry point names an async factory
+  ``(url: str, **options) -> Link``. The simulator registers ``sim`` this way::
+
+      [project.entry-points."firmware_proto.links"]
+      sim = "sim.link_scheme:open_sim_link"
+
+An unknown scheme raises :class:`~firmware_proto.link.base.UnknownLinkScheme` (a
+:class:`LinkUnavailable`) listing the known ones.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Awaitable, Callable
+from importlib import metadata
+from typing import Any, cast
+
+from firmware_proto.link.base import Link, LinkUnavailable, UnknownLinkScheme
+from firmware_proto.link.reconnect import ReconnectingLink, usb_serial_number_locator
+from firmware_proto.link.serial_link import open_serial_link, parse_serial_url
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "LinkFactory",
+    "known_schemes",
+    "open_link",
+    "register_scheme",
+    "scheme_of",
+]
+
+ENTRY_POINT_GROUP = "firmware_proto.links"
+
+#: An async factory ``(url, **options) -> Link``.
+LinkFactory = Callable[..., Awaitable[Link]]
+
+_SERIAL_SCHEMES = ("serial", "socket")
+_registered: dict[str, LinkFactory] = {}
+_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
+
+
+def scheme_of(url: str) -> str | None:
+    """The URL's scheme in lower case, or None for a plain device path."""
+    match = _SCHEME.match(url)
+    return match.group(1).lower() if match else None
+
+
+def register_scheme(name: str, factory: LinkFactory, *, replace: bool = False) -> None:
+    """Register ``factory`` for ``name://`` URLs in this process."""
+    key = name.lower()
+    if not re.fullmatch(r"[a-z][a-z0-9+.-]*", key):
+        raise ValueError(f"bad scheme name {name!r}: expected letters, digits, '+', '-', '.'")
+    if key in _SERIAL_SCHEMES:
+        raise ValueError(f"scheme {key!r} is built in")
+    if key in _registered and not replace:
+        raise ValueError(f"scheme {key!r} is already registered (pass replace=True)")
+    _registered[key] = factory
+
+
+def _entry_points() -> dict[str, metadata.EntryPoint]:
+    return {ep.name.lower(): ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def known_schemes() -> tuple[str, ...]:
+    """Every scheme :func:`open_link` accepts, sorted (plain paths are always accepted)."""
+    return tuple(sorted({*_SERIAL_SCHEMES, *_registered, *_entry_points()}))
+
+
+def _factory_for(url: str, scheme: str) -> LinkFactory:
+    if scheme in _registered:
+        return _registered[scheme]
+    entry = _entry_points().get(scheme)
+    if entry is None:
+        raise UnknownLinkScheme(url, scheme, known_schemes())
+    try:
+        factory = entry.load()
+    except Exception as exc:  # an entry point may fail to import in any way
+        raise LinkUnavailable(
+            url, f"the {scheme!r} link factory {entry.value!r} failed to load: {exc!r}"
+        ) from exc
+    return cast(LinkFactory, factory)
+
+
+async def open_link(url: str, **options: Any) -> Link:
+    """Open the Link named by ``url``; ``options`` go to the scheme's factory.
+
+    Serial options: ``baudrate`` (bit/s), ``exclusive`` (default True), ``max_frame``,
+    ``reconnect`` (default False; also ``backoff``). Raises a
+    :class:`LinkUnavailable` subclass when the endpoint cannot be opened.
+    """
+    scheme = scheme_of(url)
+    if scheme is None or scheme in _SERIAL_SCHEMES:
+        reconnect = bool(options.pop("reconnect", False))
+        backoff = options.pop("backoff", None)
+        if not reconnect:
+            return await open_serial_link(url, **options)
+        target = parse_serial_url(url)
+
+        async def opener(target_url: str) -> Link:
+            return await open_serial_link(target_url, **options)
+
+        relocate = None if target.is_socket else usb_serial_number_locator(target.pyserial_url)
+        return await ReconnectingLink.open(url, opener, backoff=backoff, relocate=relocate)
+    return await _factory_for(url, scheme)(url, **options)
