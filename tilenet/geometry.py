@@ -57,7 +57,7 @@ class ConfigError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class TileGeometry(_Model):
@@ -118,7 +118,10 @@ class ArrayGeometry(_Model):
     cols: int = Field(2, ge=1, le=64)
     spacing: float = Field(261.0, gt=0, description="D: base centre-to-centre pitch, mm")
     material_length: float = Field(150.0, gt=0, description="L: free material between edges, mm")
-    strain_margin: float = Field(0.25, ge=0.0, le=2.0, description="allowed stretch fraction")
+    # 0.30: the paper's canonical table, saturated to the workspace (mirror model,
+    # 2×2, defaults) stretches the material by at most 28.8 % (α = 193.25 mm in
+    # centre_to_inter_tile); see tests/test_workspace.py::test_saturated_table_*.
+    strain_margin: float = Field(0.30, ge=0.0, le=2.0, description="allowed stretch fraction")
     mounting_yaw: tuple[tuple[int, ...], ...] | None = None
     tile: TileGeometry = Field(default_factory=TileGeometry)
 
@@ -150,6 +153,14 @@ class ArrayGeometry(_Model):
                 f"got {self.spacing} mm"
             )
         return self
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = "<value>") -> ArrayGeometry:
+        """Validate a mapping (e.g. parsed TOML); raises :class:`ConfigError`."""
+        try:
+            return cls.model_validate(dict(data))
+        except ValidationError as exc:
+            raise ConfigError.from_validation_error(source, exc) from None
 
     def yaw_turns(self, row: int, col: int) -> int:
         """Quarter turns of tile (row, col)'s frame relative to the array frame."""
