@@ -1,0 +1,251 @@
+"""Sans-I/O frame codec: :func:`encode` a Message to wire bytes, :class:`Decoder` back.
+
+Frame on the wire::
+
+    COBS( header[12] ‖ body[msgpack] ‖ crc32_le[4] ) ‖ 0x00
+
+CRC-32 is ISO-HDLC (zlib.crc32: poly 0x04C11DB7 reflected, init and xorout
+0xFFFFFFFF; check value 0xCBF43926 for b"123456789") over header ‖ body. The
+CRC is catalogue-independent, so a receiver can tell noise (CrcError) from an
+intact frame of another protocol version (VersionMismatch) or another catalogue
+(SchemaMismatch via the header's per-type schema tag) and nack the latter two.
+
+Decoding order (first failure wins, each counted under its ``kind``):
+cobs → truncated → crc → bad_version → unknown_type → bad_schema → bad_body.
+"""
+
+from __future__ import annotations
+
+import zlib
+from typing import Any
+
+import msgpack
+
+from firmware_proto.cobs import cobs_decode, cobs_encode
+from firmware_proto.constants import DELIMITER, MAX_FRAME_WIRE_BYTES
+from firmware_proto.errors import (
+    ERROR_KINDS,
+    BadBody,
+    CobsError,
+    CrcError,
+    FrameTooLong,
+    FrameTooLongError,
+    MessageValueError,
+    ProtocolError,
+    SchemaMismatch,
+    TruncatedError,
+    UnknownType,
+    VersionMismatch,
+)
+from firmware_proto.header import HEADER, HEADER_SIZE, PROTOCOL_VERSION, Header
+from firmware_proto.messages import CATALOGUE, SCHEMA_TAGS, Body, Message, trusted_message
+
+__all__ = [
+    "CRC_CHECK_VALUE",
+    "CRC_SIZE",
+    "MAX_ENCODED_BYTES",
+    "MIN_DECODED_BYTES",
+    "Decoder",
+    "decode_frame",
+    "encode",
+    "encode_frame",
+    "pack_body",
+]
+
+CRC_SIZE: int = 4
+#: zlib.crc32(b"123456789"): the catalogue check value of CRC-32/ISO-HDLC.
+CRC_CHECK_VALUE: int = 0xCBF43926
+#: Longest COBS block accepted (the delimiter takes the last byte of MAX_FRAME_WIRE_BYTES).
+MAX_ENCODED_BYTES: int = MAX_FRAME_WIRE_BYTES - 1
+#: Shortest valid decoded frame: header, a 1-byte msgpack body, CRC.
+MIN_DECODED_BYTES: int = HEADER_SIZE + 1 + CRC_SIZE
+
+_DELIM = bytes([DELIMITER])
+_crc32 = zlib.crc32
+_packb = msgpack.packb
+_unpackb = msgpack.unpackb
+
+
+def pack_body(body: Body) -> bytes:
+    """The msgpack bytes of a body: a positional array, floats as float32, bytes as bin."""
+    out: bytes = _packb(body.to_wire(), use_single_float=True, use_bin_type=True)
+    return out
+
+
+def encode_frame(header: Header, payload: bytes) -> bytes:
+    """Frame arbitrary header and body bytes (delimiter included).
+
+    The building block of :func:`encode`; public so tests and the conformance
+    suite can build frames of another version, type or schema on purpose.
+    Raises :class:`FrameTooLong`.
+    """
+    raw = header.pack() + payload
+    raw += _crc32(raw).to_bytes(4, "little")
+    enc = cobs_encode(raw)
+    if len(enc) > MAX_ENCODED_BYTES:
+        raise FrameTooLong(len(enc) + 1, MAX_FRAME_WIRE_BYTES)
+    return enc + _DELIM
+
+
+def encode(message: Message) -> bytes:
+    """One whole frame for ``message``, delimiter included. Raises FrameTooLong."""
+    body = message.body
+    t = body.TYPE
+    payload = _packb(body.to_wire(), use_single_float=True, use_bin_type=True)
+    raw = (
+        HEADER.pack(
+            PROTOCOL_VERSION,
+            t,
+            SCHEMA_TAGS[t],
+            message.flags,
+            message.seq,
+            message.src,
+            message.dst,
+            message.hops,
+            message.hop_limit,
+        )
+        + payload
+    )
+    raw += _crc32(raw).to_bytes(4, "little")
+    enc = cobs_encode(raw)
+    if len(enc) > MAX_ENCODED_BYTES:
+        raise FrameTooLong(len(enc) + 1, MAX_FRAME_WIRE_BYTES)
+    return enc + _DELIM
+
+
+def decode_frame(frame: bytes) -> Message | ProtocolError:
+    """Decode one COBS block (delimiter stripped). Never raises on bad input."""
+    try:
+        raw = cobs_decode(frame)
+    except CobsError as e:
+        return e
+    n = len(raw)
+    if n < MIN_DECODED_BYTES:
+        return TruncatedError(n, MIN_DECODED_BYTES, frame)
+    got = int.from_bytes(raw[-4:], "little")
+    expected = _crc32(raw[:-4])
+    if got != expected:
+        return CrcError(expected, got, frame)
+    version, t, schema, flags, seq, src, dst, hops, hop_limit = HEADER.unpack_from(raw)
+    if version != PROTOCOL_VERSION:
+        return VersionMismatch(Header.unpack(raw), PROTOCOL_VERSION, frame)
+    cls = CATALOGUE.get(t)
+    if cls is None:
+        return UnknownType(Header.unpack(raw), frame)
+    tag = SCHEMA_TAGS[t]
+    if schema != tag:
+        return SchemaMismatch(Header.unpack(raw), tag, frame)
+    try:
+        items: Any = _unpackb(raw[HEADER_SIZE:-4], raw=False, strict_map_key=True)
+    except Exception as e:  # msgpack raises many types (ExtraData, FormatError, ValueError...)
+        return BadBody(Header.unpack(raw), f"msgpack: {type(e).__name__}: {e}", frame)
+    if type(items) is not list:
+        return BadBody(Header.unpack(raw), f"body is {type(items).__name__}, not an array", frame)
+    if len(items) != len(cls.FIELDS):
+        return BadBody(
+            Header.unpack(raw),
+            f"{cls.__name__} has {len(cls.FIELDS)} fields, body has {len(items)}",
+            frame,
+        )
+    try:
+        body = cls.from_wire(items)
+    except MessageValueError as e:
+        return BadBody(Header.unpack(raw), str(e), frame)
+    return trusted_message(body, seq, src, dst, flags, hops, hop_limit)
+
+
+class Decoder:
+    """Streaming frame decoder: feed it bytes, get the frames those bytes completed.
+
+    The buffer never holds more than MAX_ENCODED_BYTES; a longer run without a
+    delimiter is reported once as FrameTooLongError and skipped up to the next
+    delimiter (resynchronisation). Empty frames (consecutive delimiters) are
+    idle fill and are ignored. ``counters`` counts each error kind plus
+    ``"frames"`` (messages delivered).
+    """
+
+    __slots__ = ("_buf", "_skipping", "counters")
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._skipping = False
+        self.counters: dict[str, int] = dict.fromkeys(("frames", *ERROR_KINDS), 0)
+
+    @property
+    def buffered(self) -> int:
+        """Bytes held waiting for a delimiter."""
+        return len(self._buf)
+
+    @property
+    def errors(self) -> int:
+        """Total errors of every kind."""
+        return sum(v for k, v in self.counters.items() if k != "frames")
+
+    def error_counts(self) -> tuple[int, ...]:
+        """Error counters in ERROR_KINDS order (as StateReport.decode_errors)."""
+        c = self.counters
+        return tuple(c[k] for k in ERROR_KINDS)
+
+    def reset(self) -> None:
+        """Drop any partial frame (counters kept)."""
+        self._buf.clear()
+        self._skipping = False
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[Message | ProtocolError]:
+        """Consume ``data``; return the messages and protocol errors it completed, in order."""
+        data = bytes(data)
+        buf = self._buf
+        counters = self.counters
+        n = len(data)
+        if not buf and not self._skipping and 1 < n <= MAX_ENCODED_BYTES + 1:
+            # Fast path for the usual Link.receive chunk: exactly one whole frame.
+            k = data.find(DELIMITER)
+            if k == n - 1:
+                result = decode_frame(data[:k])
+                if isinstance(result, Message):
+                    counters["frames"] += 1
+                else:
+                    counters[result.kind] += 1
+                return [result]
+        out: list[Message | ProtocolError] = []
+        start = 0
+        while start < n:
+            k = data.find(DELIMITER, start)
+            if k < 0:
+                if not self._skipping:
+                    if len(buf) + (n - start) > MAX_ENCODED_BYTES:
+                        err = FrameTooLongError(
+                            len(buf) + n - start, MAX_ENCODED_BYTES, bytes(buf[:64])
+                        )
+                        counters[err.kind] += 1
+                        out.append(err)
+                        buf.clear()
+                        self._skipping = True
+                    else:
+                        buf += data[start:]
+                break
+            if self._skipping:
+                self._skipping = False
+                start = k + 1
+                continue
+            if buf:
+                buf += data[start:k]
+                frame = bytes(buf)
+                buf.clear()
+            else:
+                frame = data[start:k]
+            start = k + 1
+            if not frame:
+                continue
+            if len(frame) > MAX_ENCODED_BYTES:
+                err = FrameTooLongError(len(frame), MAX_ENCODED_BYTES, frame[:64])
+                counters[err.kind] += 1
+                out.append(err)
+                continue
+            result = decode_frame(frame)
+            if isinstance(result, Message):
+                counters["frames"] += 1
+            else:
+                counters[result.kind] += 1
+            out.append(result)
+        return out

@@ -1,0 +1,289 @@
+"""Field codecs: the declared type, unit and range of every message field.
+
+Each message class lists its fields as ``FIELDS``; construction runs every
+field's :meth:`Field.check`, which validates and normalises (floats are rounded
+to IEEE-754 binary32 *at construction*, so ``decode(encode(m)) == m`` holds
+exactly; lists become tuples; ints become their IntEnum). The same checks run on
+decoded bodies, so a peer can never hand the application an out-of-range value.
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+from typing import Any
+
+from firmware_proto.errors import MessageValueError
+
+__all__ = [
+    "F32",
+    "Bool",
+    "Boolx",
+    "Bytes",
+    "Enum",
+    "F32x3",
+    "Field",
+    "Str",
+    "UInt",
+    "UIntx",
+    "f32",
+]
+
+_F32 = struct.Struct("<f")
+_F32x3 = struct.Struct("<3f")
+
+
+def f32(x: float) -> float:
+    """``x`` rounded to the nearest IEEE-754 binary32 value."""
+    return float(_F32.unpack(_F32.pack(x))[0])
+
+
+class Field:
+    """One positional field of a message body."""
+
+    kind: str = "?"
+
+    def __init__(self, name: str, unit: str, doc: str) -> None:
+        self.name = name
+        self.unit = unit
+        self.doc = doc
+
+    def check(self, owner: str, value: Any) -> Any:
+        """Validate ``value``; return the normalised value or raise MessageValueError."""
+        raise NotImplementedError
+
+    def wire(self, value: Any) -> Any:
+        """The msgpack-ready form of a (normalised) value."""
+        return value
+
+    def signature(self) -> str:
+        """Canonical text of the field's wire contract (feeds the schema fingerprint)."""
+        return f"{self.name}:{self.kind}"
+
+    def range_text(self) -> str:
+        """Human-readable range for the spec tables."""
+        return ""
+
+
+class F32(Field):
+    """A float carried as msgpack float32, ``lo ≤ x ≤ hi`` (after rounding to binary32)."""
+
+    kind = "f32"
+
+    def __init__(self, name: str, lo: float, hi: float, unit: str, doc: str) -> None:
+        super().__init__(name, unit, doc)
+        self.lo = f32(lo)
+        self.hi = f32(hi)
+
+    def check(self, owner: str, value: Any) -> float:
+        t = type(value)
+        if t is not float and t is not int:
+            raise MessageValueError(owner, self.name, "a float", value)
+        if not (self.lo <= value <= self.hi):  # also rejects NaN; ints compare exactly
+            raise MessageValueError(
+                owner, self.name, f"{self.lo!r}..{self.hi!r} {self.unit}", value
+            )
+        q: float = _F32.unpack(_F32.pack(value))[0]
+        return q
+
+    def signature(self) -> str:
+        return f"{self.name}:f32[{self.lo!r},{self.hi!r}]"
+
+    def range_text(self) -> str:
+        return f"[{self.lo:.6g}, {self.hi:.6g}]"
+
+
+class F32x3(F32):
+    """Three float32 values (one per leg, legs 1..3), each ``lo ≤ x ≤ hi``."""
+
+    kind = "f32x3"
+
+    def check(self, owner: str, value: Any) -> tuple[float, float, float]:  # type: ignore[override]
+        t = type(value)
+        if (t is not tuple and t is not list) or len(value) != 3:
+            raise MessageValueError(owner, self.name, "3 floats", value)
+        lo, hi = self.lo, self.hi
+        try:
+            a, b, c = _F32x3.unpack(_F32x3.pack(*value))
+        except (struct.error, OverflowError, TypeError):
+            raise MessageValueError(owner, self.name, "3 floats", value) from None
+        for v in value:
+            t = type(v)
+            if (t is not float and t is not int) or not (lo <= v <= hi):
+                raise MessageValueError(owner, self.name, f"3 floats in {lo!r}..{hi!r}", value)
+        return (a, b, c)
+
+    def signature(self) -> str:
+        return f"{self.name}:f32x3[{self.lo!r},{self.hi!r}]"
+
+
+class UInt(Field):
+    """An unsigned integer ``lo ≤ n ≤ hi``."""
+
+    kind = "uint"
+
+    def __init__(self, name: str, lo: int, hi: int, unit: str, doc: str) -> None:
+        super().__init__(name, unit, doc)
+        self.lo = lo
+        self.hi = hi
+
+    def check(self, owner: str, value: Any) -> int:
+        if type(value) is not int or not (self.lo <= value <= self.hi):
+            raise MessageValueError(owner, self.name, f"an int in {self.lo}..{self.hi}", value)
+        return value
+
+    def signature(self) -> str:
+        return f"{self.name}:uint[{self.lo},{self.hi}]"
+
+    def range_text(self) -> str:
+        return f"{self.lo}..{self.hi}"
+
+
+class UIntx(UInt):
+    """A fixed-length tuple of unsigned integers, each ``lo ≤ n ≤ hi``."""
+
+    kind = "uintx"
+
+    def __init__(self, name: str, count: int, lo: int, hi: int, unit: str, doc: str) -> None:
+        super().__init__(name, lo, hi, unit, doc)
+        self.count = count
+
+    def check(self, owner: str, value: Any) -> tuple[int, ...]:  # type: ignore[override]
+        t = type(value)
+        if (t is not tuple and t is not list) or len(value) != self.count:
+            raise MessageValueError(owner, self.name, f"{self.count} ints", value)
+        lo, hi = self.lo, self.hi
+        for v in value:
+            if type(v) is not int or not (lo <= v <= hi):
+                raise MessageValueError(owner, self.name, f"{self.count} ints in {lo}..{hi}", value)
+        return tuple(value)
+
+    def signature(self) -> str:
+        return f"{self.name}:uint{self.count}[{self.lo},{self.hi}]"
+
+    def range_text(self) -> str:
+        return f"{self.count} × {self.lo}..{self.hi}"
+
+
+class Bool(Field):
+    """A msgpack boolean (an integer is not accepted)."""
+
+    kind = "bool"
+
+    def check(self, owner: str, value: Any) -> bool:
+        if type(value) is not bool:
+            raise MessageValueError(owner, self.name, "a bool", value)
+        return value
+
+    def range_text(self) -> str:
+        return "false/true"
+
+
+class Boolx(Field):
+    """A fixed-length tuple of booleans."""
+
+    kind = "boolx"
+
+    def __init__(self, name: str, count: int, unit: str, doc: str) -> None:
+        super().__init__(name, unit, doc)
+        self.count = count
+
+    def check(self, owner: str, value: Any) -> tuple[bool, ...]:
+        t = type(value)
+        if (t is not tuple and t is not list) or len(value) != self.count:
+            raise MessageValueError(owner, self.name, f"{self.count} bools", value)
+        if any(type(v) is not bool for v in value):
+            raise MessageValueError(owner, self.name, f"{self.count} bools", value)
+        return tuple(value)
+
+    def signature(self) -> str:
+        return f"{self.name}:bool{self.count}"
+
+    def range_text(self) -> str:
+        return f"{self.count} × false/true"
+
+
+class Enum(Field):
+    """An IntEnum member carried as its integer value, optionally limited to ``members``."""
+
+    kind = "enum"
+
+    def __init__(
+        self,
+        name: str,
+        enum_cls: type[enum.IntEnum],
+        doc: str,
+        members: tuple[enum.IntEnum, ...] | None = None,
+    ) -> None:
+        super().__init__(name, "", doc)
+        self.enum_cls = enum_cls
+        self.members: tuple[enum.IntEnum, ...] = tuple(enum_cls) if members is None else members
+
+    def check(self, owner: str, value: Any) -> enum.IntEnum:
+        if type(value) is not int and not isinstance(value, self.enum_cls):
+            raise MessageValueError(owner, self.name, f"a {self.enum_cls.__name__}", value)
+        try:
+            member = self.enum_cls(value)
+        except ValueError:
+            member = None
+        if member is None or member not in self.members:
+            raise MessageValueError(
+                owner, self.name, f"one of {[int(m) for m in self.members]}", value
+            )
+        return member
+
+    def wire(self, value: Any) -> int:
+        return int(value)
+
+    def signature(self) -> str:
+        members = ",".join(f"{m.name}={int(m)}" for m in self.members)
+        return f"{self.name}:enum[{members}]"
+
+    def range_text(self) -> str:
+        return ", ".join(f"{m.name}={int(m)}" for m in self.members)
+
+
+class Bytes(Field):
+    """A msgpack bin of at most ``max_len`` bytes."""
+
+    kind = "bytes"
+
+    def __init__(self, name: str, max_len: int, doc: str) -> None:
+        super().__init__(name, "", doc)
+        self.max_len = max_len
+
+    def check(self, owner: str, value: Any) -> bytes:
+        if type(value) is not bytes or len(value) > self.max_len:
+            raise MessageValueError(owner, self.name, f"bytes of length ≤ {self.max_len}", value)
+        return value
+
+    def signature(self) -> str:
+        return f"{self.name}:bytes[{self.max_len}]"
+
+    def range_text(self) -> str:
+        return f"≤ {self.max_len} bytes"
+
+
+class Str(Field):
+    """A msgpack str of at most ``max_len`` UTF-8 bytes."""
+
+    kind = "str"
+
+    def __init__(self, name: str, max_len: int, doc: str) -> None:
+        super().__init__(name, "", doc)
+        self.max_len = max_len
+
+    def check(self, owner: str, value: Any) -> str:
+        if type(value) is not str or len(value.encode("utf-8", "surrogatepass")) > self.max_len:
+            raise MessageValueError(owner, self.name, f"str of ≤ {self.max_len} UTF-8 bytes", value)
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:
+            raise MessageValueError(owner, self.name, "valid UTF-8 text", value) from None
+        return value
+
+    def signature(self) -> str:
+        return f"{self.name}:str[{self.max_len}]"
+
+    def range_text(self) -> str:
+        return f"≤ {self.max_len} UTF-8 bytes"

@@ -1,0 +1,128 @@
+"""Generate (or ``--check``) the golden vectors; ``--markdown`` prints the spec tables.
+
+Usage::
+
+    python -m firmware_proto.vectors.generate            # rewrite golden.json
+    python -m firmware_proto.vectors.generate --check    # exit 1 if golden.json is stale
+    python -m firmware_proto.vectors.generate --markdown # catalogue + golden tables
+    python -m firmware_proto.vectors.generate --update-doc docs/protocol.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from firmware_proto.budget import link_budget
+from firmware_proto.codec import CRC_CHECK_VALUE, encode
+from firmware_proto.examples import examples
+from firmware_proto.header import PROTOCOL_VERSION
+from firmware_proto.messages import CATALOGUE, SCHEMA_FINGERPRINT, SCHEMA_TAGS
+from firmware_proto.vectors import GOLDEN_FILE, vector_from_message
+
+__all__ = ["BEGIN", "END", "build", "main", "markdown", "splice"]
+
+_REGEN = "python -m firmware_proto.vectors.generate"
+GOLDEN_PATH = Path(__file__).with_name(GOLDEN_FILE)
+
+
+def build() -> list[dict[str, Any]]:
+    """The vectors for the current catalogue and examples."""
+    return [vector_from_message(m, encode(m)) for m in examples()]
+
+
+def render(vectors: list[dict[str, Any]]) -> str:
+    """The canonical file text (one vector per line block, stable key order)."""
+    return json.dumps(vectors, indent=1, ensure_ascii=False) + "\n"
+
+
+def markdown() -> str:
+    """Markdown for docs/protocol.md: catalogue, golden frames, link budget."""
+    lines = [
+        f"Protocol version {PROTOCOL_VERSION}, schema fingerprint "
+        f"`0x{SCHEMA_FINGERPRINT:08X}`, CRC-32 check value `0x{CRC_CHECK_VALUE:08X}`.",
+        "",
+        "### 14.1 Catalogue",
+        "",
+    ]
+    for t in sorted(CATALOGUE):
+        cls = CATALOGUE[t]
+        doc = inspect.cleandoc(cls.__doc__ or "")
+        lines.append(f"#### 0x{t:02X} {cls.__name__} (schema tag 0x{SCHEMA_TAGS[t]:02X})")
+        lines.append("")
+        lines.append(doc)
+        lines.append("")
+        if cls.FIELDS:
+            lines.append("| # | field | type | unit | range | meaning |")
+            lines.append("|---|---|---|---|---|---|")
+            for i, f in enumerate(cls.FIELDS):
+                lines.append(
+                    f"| {i} | `{f.name}` | {f.kind} | {f.unit or '–'} | {f.range_text() or '–'} "
+                    f"| {f.doc} |"
+                )
+        else:
+            lines.append("Body: empty array (`90`).")
+        lines.append("")
+    lines += ["### 14.2 Golden frames", "", "| message | wire bytes | frame (hex) |"]
+    lines.append("|---|---|---|")
+    for v in build():
+        lines.append(f"| {v['name']} | {len(v['frame_hex']) // 2} | `{v['frame_hex']}` |")
+    lines += ["", "### 14.3 Link budget at 1 Mbaud 8N1", ""]
+    lines += ["| message | wire bytes | wire time (µs) | frames/s |", "|---|---|---|---|"]
+    for b in link_budget():
+        lines.append(f"| {b.name} | {b.wire_bytes} | {b.wire_time_us:.0f} | {b.frames_per_s:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+BEGIN = "<!-- BEGIN GENERATED: python -m firmware_proto.vectors.generate --update-doc -->"
+END = "<!-- END GENERATED -->"
+
+
+def splice(doc: str, generated: str) -> str:
+    """``doc`` with the text between BEGIN and END replaced by ``generated``."""
+    head, sep, rest = doc.partition(BEGIN)
+    if not sep or END not in rest:
+        raise ValueError("document has no generated-section markers")
+    _, _, tail = rest.partition(END)
+    return f"{head}{BEGIN}\n{generated}{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--check", action="store_true", help="fail if golden.json differs")
+    p.add_argument("--markdown", action="store_true", help="print spec tables to stdout")
+    p.add_argument("--out", type=Path, default=GOLDEN_PATH, help="vector file path")
+    p.add_argument(
+        "--update-doc",
+        type=Path,
+        metavar="MD",
+        help="replace the generated section of MD (e.g. docs/protocol.md) between its markers",
+    )
+    args = p.parse_args(argv)
+    if args.markdown:
+        sys.stdout.write(markdown())
+        return 0
+    if args.update_doc:
+        text = args.update_doc.read_text(encoding="utf-8")
+        args.update_doc.write_text(splice(text, markdown()), encoding="utf-8")
+        return 0
+    text = render(build())
+    if args.check:
+        current = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
+        if current != text:
+            sys.stderr.write(
+                f"{args.out} is stale: run python -m firmware_proto.vectors.generate\n"
+            )
+            return 1
+        return 0
+    args.out.write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
