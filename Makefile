@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
+	$(BIN)/tilenet sim run --array 2x2 --object puck --start -130.5,130.5 --target 130.5,130.5 --out $(OUT)/sim
 	$(BIN)/tilenet workspace --out $(OUT)/workspace
 
 lint: $(STAMP)

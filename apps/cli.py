@@ -11,17 +11,37 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 # Subcommand modules, in the order they appear in --help.
-COMMANDS: tuple[str, ...] = ("apps.workspace_cmd",)
+COMMANDS: tuple[str, ...] = (
+    "apps.workspace_cmd",
+    "apps.discover_cmd",
+    "apps.tile_cmd",
+    "apps.sim_cmd",
+    "apps.run_cmd",
+    "apps.conformance_cmd",
+)
 
 
 class UsageError(Exception):
     """A bad option value found after parsing; reported in one line, exit code 2."""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (and exit code 2).
+
+    argparse prints the whole usage block before the message; on a terminal full
+    of output the line that matters is then easy to miss. ``--help`` still shows
+    everything. Subparsers inherit the class.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="tilenet", description="Tools for an interconnected robotic tile array."
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

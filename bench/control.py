@@ -1,4 +1,4 @@
-"""Coordinator timing: path planning now, controller step to be added.
+"""Coordinator timing: path planning and the controller step.
 
 Usage: ``python bench/control.py [--out out/bench] [--sizes 2,8,32]``
 
@@ -26,9 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from tilenet.control import CommandSet, Controller, ControllerConfig, apply_material_policy
 from tilenet.geometry import ArrayGeometry
 from tilenet.planning import RegionPlanner
 from tilenet.regions import RegionId, RegionPartition
+from tilenet.tracking import TrackingState, TrackSample
 from tilenet.transitions import TransitionPoseMap
 
 BASELINE = "full_plan"
@@ -142,6 +146,63 @@ def _transition_poses(a: BenchArray) -> Callable[[], object]:
     return lambda: a.poses.poses_in_block(start, nxt, block)
 
 
+def _controller(a: BenchArray, *, dwell_s: float = 0.5, centre: bool = False) -> Controller:
+    target = a.partition.region(a.far_pair[1]).centre
+    cfg = ControllerConfig(dwell_s=dwell_s, centre_on_tiles=centre)
+    return Controller(a.partition, target, cfg, planner=RegionPlanner(a.partition))
+
+
+def _stepper(ctl: Controller, points: list[tuple[float, float]]) -> Callable[[], object]:
+    """Step ``ctl`` through ``points`` in turn, 20 ms apart (virtual time)."""
+    state = {"t": 0.0, "i": 0}
+
+    def run() -> object:
+        t = state["t"] = state["t"] + 0.02
+        i = state["i"] = (state["i"] + 1) % len(points)
+        x, y = points[i]
+        return ctl.step(t, TrackSample(t, x, y, 25.0), TrackingState.OK)
+
+    return run
+
+
+def _controller_step(a: BenchArray) -> Callable[[], object]:
+    """A steady MOVING tick: dwell check, cached table poses (the common case)."""
+    ctl = _controller(a)
+    start = a.partition.region(a.far_pair[0]).centre
+    run = _stepper(ctl, [start])
+    for _ in range(40):  # past the dwell: MOVING toward the next region
+        run()
+    return run
+
+
+def _controller_centring(a: BenchArray) -> Callable[[], object]:
+    """A CENTRING tick: the PID and a fresh (rows, cols, 3) pose set."""
+    ctl = _controller(a, centre=True)
+    x, y = a.partition.region(a.far_pair[0]).centre
+    run = _stepper(ctl, [(x + 40.0, y)])
+    for _ in range(40):
+        run()
+    return run
+
+
+def _controller_entry(a: BenchArray) -> Callable[[], object]:
+    """Every tick a confirmed region entry (dwell 0): route update and pose set lookup."""
+    ctl = _controller(a, dwell_s=0.0)
+    first = a.far_pair[0]
+    nxt = a.partition.neighbours(first)[0]
+    pts = [a.partition.region(first).centre, a.partition.region(nxt).centre]
+    return _stepper(ctl, pts)
+
+
+def _material_check(a: BenchArray) -> Callable[[], object]:
+    """The coordinator's per-send material check of a table pose set (with saturation)."""
+    start = a.far_pair[0]
+    nxt = a.partition.neighbours(start)[0]
+    cmds = CommandSet.move(a.poses.poses(start, nxt).as_array(), saturate=True, label="bench")
+    current = np.tile([0.0, 0.0, 90.0], (a.rows, a.cols, 1))
+    return lambda: apply_material_policy(cmds, current, a.geometry, "saturate")
+
+
 TIMINGS: list[Timing] = [
     Timing(BASELINE, "fresh single-pair Dijkstra, random pairs", _full_plan),
     Timing("full_plan_far", "fresh single-pair Dijkstra, corner to corner", _full_plan_far),
@@ -160,6 +221,29 @@ TIMINGS: list[Timing] = [
     ),
     Timing("next_region", "next hop only, cached tree", _next_region),
     Timing("transition_poses", "pose set of one transition by symmetry", _transition_poses),
+    Timing(
+        "controller_step",
+        "controller step, steady MOVING tick",
+        _controller_step,
+        budget_ms={32: 1.0},
+    ),
+    Timing(
+        "controller_centre",
+        "controller step, CENTRING tick (PID, new pose set)",
+        _controller_centring,
+        budget_ms={32: 1.0},
+    ),
+    Timing(
+        "material_check",
+        "coordinator material check of a table pose set (saturate policy)",
+        _material_check,
+    ),
+    Timing(
+        "controller_entry",
+        "controller step with a region entry every tick (replan lookup)",
+        _controller_entry,
+        budget_ms={32: 1.0},
+    ),
 ]
 
 

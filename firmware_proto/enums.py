@@ -113,7 +113,7 @@ CONFIG_SPECS: dict[ConfigKey, ConfigSpec] = {
         "fraction of L",
         0.0,
         1.0,
-        0.30,  # = tilenet ArrayGeometry.strain_margin: the paper's saturated table passes
+        0.45,  # = tilenet ArrayGeometry.strain_margin (saturated table, every orientation)
         "neighbour nacks if α > (1+margin)·L or β > (1+margin)·√2·L",
     ),
     ConfigKey.HEARTBEAT_TIMEOUT: ConfigSpec(

@@ -10,7 +10,9 @@ Options (all optional): ``seed`` (int, fault and simulation seed, default 0),
 default 1e-6), ``usb_latency`` (s, host↔tile, default 125e-6), and the per-link fault
 probabilities of :class:`sim.bus.FaultModel`: ``byte_error_rate`` (bit-flip
 corruption), ``byte_drop_rate``, ``byte_insert_rate``, ``byte_gap_rate``,
-``frame_drop_rate``, ``frame_delay_rate`` (and ``frame_delay_max`` in s).
+``frame_drop_rate``, ``frame_delay_rate`` (and ``frame_delay_max`` in s), and
+``strain_margin`` (the tiles' material strain margin, a fraction of L; default that of
+:class:`tilenet.geometry.ArrayGeometry`).
 
 The virtual array lives in :mod:`sim.virtual_array`, which must provide::
 
@@ -42,7 +44,7 @@ MAX_SIDE = 255
 SIM_FORM = (
     "sim://ROWSxCOLS[?seed=N&baud=N&latency=S&usb_latency=S&byte_error_rate=P"
     "&byte_drop_rate=P&byte_insert_rate=P&byte_gap_rate=P&frame_drop_rate=P"
-    "&frame_delay_rate=P&frame_delay_max=S] with 1 ≤ ROWS, COLS ≤ 255, e.g. sim://4x4"
+    "&frame_delay_rate=P&frame_delay_max=S&strain_margin=F] with 1 ≤ ROWS, COLS ≤ 255, e.g. sim://4x4"
 )
 
 # URL option → FaultModel field.
@@ -55,7 +57,7 @@ _FAULT_OPTIONS = {
     "frame_delay_rate": "frame_delay_rate",
     "frame_delay_max": "frame_delay_max",
 }
-_FLOAT_OPTIONS = ("latency", "usb_latency")
+_FLOAT_OPTIONS = ("latency", "usb_latency", "strain_margin")
 _INT_OPTIONS = ("seed", "baud")
 
 
@@ -70,6 +72,7 @@ class SimArraySpec:
     latency: float = UART_LATENCY
     usb_latency: float = USB_LATENCY
     faults: FaultModel = field(default_factory=FaultModel)
+    strain_margin: float | None = None
 
 
 def parse_sim_url(url: str) -> SimArraySpec:
@@ -107,7 +110,9 @@ def parse_sim_url(url: str) -> SimArraySpec:
         except ValueError as exc:
             raise BadLinkURL(url, f"bad value {key}={text!r} ({exc})", expected=SIM_FORM) from exc
     if values.get("baud", 1) <= 0 or min(values.get(k, 0.0) for k in _FLOAT_OPTIONS) < 0:
-        raise BadLinkURL(url, "baud must be > 0 and latencies ≥ 0", expected=SIM_FORM)
+        raise BadLinkURL(
+            url, "baud must be > 0, latencies and strain_margin ≥ 0", expected=SIM_FORM
+        )
     try:
         fault_model = FaultModel(**faults)
     except ValueError as exc:

@@ -25,7 +25,7 @@ def test_defaults_are_the_paper_prototype() -> None:
     assert t.vel_max == pytest.approx(20 * math.pi / 9)
     assert t.acc_max == pytest.approx(5 * math.pi / 6)
     assert (t.fold, t.plate_model) == ("outward", "mirror")
-    assert arr.strain_margin == 0.30
+    assert arr.strain_margin == 0.45
 
 
 def test_tile_centres_match_the_paper_targets() -> None:

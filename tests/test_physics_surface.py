@@ -143,7 +143,8 @@ def test_off_the_outline_is_nan() -> None:
         min_size=4,
         max_size=4,
     ),
-    st.floats(-200.0, 200.0),
+    # Lines inside the outline (±205.5 mm less what tilted edge plates pull in).
+    st.floats(-170.0, 170.0),
 )
 def test_surface_is_continuous(poses_list: list[tuple[float, float, float]], offset: float) -> None:
     """Dense lines across the array never jump: the pieces share their boundaries."""
@@ -154,7 +155,7 @@ def test_surface_is_continuous(poses_list: list[tuple[float, float, float]], off
     for xs, ys in ((line, np.full_like(line, offset)), (np.full_like(line, offset), line)):
         z = geom.heights(xs, ys)
         ok = np.isfinite(z)
-        assert ok.mean() > 0.3  # tilted edge plates shrink the outline
+        assert ok.mean() > 0.9  # the line crosses the array (tilted edge plates pull in)
         dz = np.abs(np.diff(z))[ok[1:] & ok[:-1]]
         # Steepest material is well under 80° here; a piece mix-up jumps tens of mm.
         assert dz.max() < 6.0 * step

@@ -11,6 +11,8 @@ import pytest
 from tilenet.geometry import ArrayGeometry, TileGeometry
 from tilenet.kinematics import phi_radially_symmetric, saturate_pose
 from tilenet.pose_table import Role, Transition, default_pose_table
+from tilenet.regions import RegionPartition
+from tilenet.transitions import TransitionPoseMap
 from tilenet.workspace import (
     DIAGONAL_CORNERS,
     EDGE_CORNERS,
@@ -244,13 +246,49 @@ def _worst_strain(arr: ArrayGeometry) -> float:
     return worst
 
 
+def _worst_strain_all_orientations(arr: ArrayGeometry) -> tuple[float, str, np.ndarray]:
+    """Worst strain over EVERY transition of the generalised table on ``arr``.
+
+    The tile reaches further along some δ than others (23.3° vs 15.7° at r = 90),
+    so mirrored copies of one table row saturate differently: the k = 0 row alone
+    does not bound the strain the controller will command.
+    """
+    part = RegionPartition(arr)
+    pose_map = TransitionPoseMap(part)
+    zero = arr.model_copy(update={"strain_margin": 0.0})
+    worst, where, worst_poses = 0.0, "", np.zeros((arr.rows, arr.cols, 3))
+    for region in part.regions():
+        for nxt in part.neighbours(region.id):
+            p = pose_map.poses(region.id, nxt).as_array()
+            s = saturate_pose(p[..., 0], p[..., 1], p[..., 2], arr.tile)
+            assert np.all(s.ok)
+            sat = np.stack([s.delta, s.phi, s.r], axis=-1)
+            for v in check_material(sat, zero):
+                if v.strain > worst:
+                    worst, where = v.strain, f"{region.id}->{nxt} {v.tile_a}-{v.tile_b} {v.kind}"
+                    worst_poses = sat
+    return worst, where, worst_poses
+
+
 def test_saturated_table_passes_with_default_margin() -> None:
     arr = ArrayGeometry()
-    assert arr.strain_margin == 0.30
+    assert arr.strain_margin == 0.45
     for t in Transition:
         assert check_material(_saturated_row(t, arr.tile), arr) == [], t
-    # The worst pair (centre_to_inter_tile, NW–SW and NE–SE) stretches by 28.8 %.
+    # In its k = 0 orientation the worst pair (centre_to_inter_tile, NW–SW) stretches 28.8 %.
     assert _worst_strain(arr) == pytest.approx(0.2883, abs=5e-4)
+
+
+def test_default_margin_covers_every_orientation_of_the_table() -> None:
+    # Mirrored INTER_TILE -> TILE toward an east tile: the assisting tile tilts along
+    # δ = π where it reaches 23°, and the strip stretches to α = 216.2 mm (+44.1 %).
+    for rows, cols in ((2, 2), (3, 3)):
+        arr = ArrayGeometry(rows=rows, cols=cols)
+        worst, where, poses = _worst_strain_all_orientations(arr)
+        assert worst == pytest.approx(0.4415, abs=5e-4), where
+        assert check_material(poses, arr) == [], where
+        # 1 % below the worst strain the same pose set is refused.
+        assert check_material(poses, arr.model_copy(update={"strain_margin": 0.43})) != []
 
 
 def test_saturated_table_fails_without_margin() -> None:
@@ -260,8 +298,3 @@ def test_saturated_table_fails_without_margin() -> None:
     assert {worst.tile_a, worst.tile_b} in ({(0, 0), (1, 0)}, {(0, 1), (1, 1)})
     assert worst.value == pytest.approx(193.25, abs=0.01)
     assert check_material(_saturated_row(Transition.INTER_TILE_TO_TILE, arr.tile), arr) != []
-    # Below 28.8 % it still fails; the default leaves ~1.2 % headroom.
-    assert check_material(
-        _saturated_row(Transition.CENTRE_TO_INTER_TILE, arr.tile),
-        arr.model_copy(update={"strain_margin": 0.28}),
-    )

@@ -20,7 +20,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -29,7 +29,11 @@ __all__ = [
     "ConfigError",
     "TileGeometry",
     "load_array_geometry",
+    "read_toml",
+    "validate_config",
 ]
+
+_M = TypeVar("_M", bound=BaseModel)
 
 FoldDirection = Literal["outward", "inward"]
 PlateModel = Literal["mirror", "paper"]
@@ -118,10 +122,12 @@ class ArrayGeometry(_Model):
     cols: int = Field(2, ge=1, le=64)
     spacing: float = Field(261.0, gt=0, description="D: base centre-to-centre pitch, mm")
     material_length: float = Field(150.0, gt=0, description="L: free material between edges, mm")
-    # 0.30: the paper's canonical table, saturated to the workspace (mirror model,
-    # 2×2, defaults) stretches the material by at most 28.8 % (α = 193.25 mm in
-    # centre_to_inter_tile); see tests/test_workspace.py::test_saturated_table_*.
-    strain_margin: float = Field(0.30, ge=0.0, le=2.0, description="allowed stretch fraction")
+    # 0.45: the paper's canonical table, saturated to the workspace (mirror model,
+    # defaults), stretches the material by at most 28.8 % in its k = 0 orientation
+    # (α = 193.25 mm, centre_to_inter_tile) but by 44.1 % once mirrored onto every
+    # transition (α = 216.2 mm, INTER_TILE -> TILE toward an east tile, where the
+    # assisting tile reaches 23° along δ = π); see tests/test_workspace.py.
+    strain_margin: float = Field(0.45, ge=0.0, le=2.0, description="allowed stretch fraction")
     mounting_yaw: tuple[tuple[int, ...], ...] | None = None
     tile: TileGeometry = Field(default_factory=TileGeometry)
 
@@ -194,6 +200,25 @@ class ArrayGeometry(_Model):
             )
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The table of a TOML file; a missing or unparsable file raises :class:`ConfigError`."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(str(path), ["file not found"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), [f"not valid TOML: {exc}"]) from None
+
+
+def validate_config(model: type[_M], data: Mapping[str, Any], source: str) -> _M:
+    """``model.model_validate(data)``, with failures as a :class:`ConfigError` from ``source``."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError.from_validation_error(source, exc) from None
+
+
 def load_array_geometry(path: str | Path, **overrides: Any) -> ArrayGeometry:
     """Read an :class:`ArrayGeometry` from a TOML file.
 
@@ -201,16 +226,6 @@ def load_array_geometry(path: str | Path, **overrides: Any) -> ArrayGeometry:
     ``[tile]`` table. Keyword ``overrides`` replace top-level fields (as the
     command line does). Raises :class:`ConfigError` naming the file and field.
     """
-    source = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(source, ["file not found"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, [f"not valid TOML: {exc}"]) from None
+    data = read_toml(path)
     data.update({k: v for k, v in overrides.items() if v is not None})
-    try:
-        return ArrayGeometry.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError.from_validation_error(source, exc) from None
+    return validate_config(ArrayGeometry, data, str(path))

@@ -30,7 +30,6 @@ plans are the same on every run.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -38,9 +37,9 @@ from pathlib import Path
 from typing import Literal
 
 import networkx as nx
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from tilenet.geometry import ConfigError
+from tilenet.geometry import read_toml, validate_config
 from tilenet.pose_table import Transition
 from tilenet.regions import RegionError, RegionId, RegionKind, RegionPartition
 
@@ -143,18 +142,7 @@ class PlanningWeights(_Model):
 
 def load_planning_weights(path: str | Path) -> PlanningWeights:
     """Read :class:`PlanningWeights` from TOML; raises :class:`ConfigError`."""
-    source = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(source, ["file not found"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, [f"not valid TOML: {exc}"]) from None
-    try:
-        return PlanningWeights.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError.from_validation_error(source, exc) from None
+    return validate_config(PlanningWeights, read_toml(path), str(path))
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,9 +14,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from tilenet.geometry import ConfigError
+from tilenet.geometry import ConfigError, read_toml, validate_config
 
 __all__ = [
     "CanonicalPoseTable",
@@ -95,15 +95,7 @@ class CanonicalPoseTable(BaseModel):
 
 def load_pose_table(path: str | Path) -> CanonicalPoseTable:
     """Read a pose table TOML file; every role of every transition is required."""
-    source = str(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(source, ["file not found"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, [f"not valid TOML: {exc}"]) from None
-    return _validate(source, data)
+    return _validate(str(path), read_toml(path))
 
 
 def default_pose_table() -> CanonicalPoseTable:
@@ -113,10 +105,7 @@ def default_pose_table() -> CanonicalPoseTable:
 
 
 def _validate(source: str, data: dict[str, object]) -> CanonicalPoseTable:
-    try:
-        table = CanonicalPoseTable.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError.from_validation_error(source, exc) from None
+    table = validate_config(CanonicalPoseTable, data, source)
     problems = [
         f"{t.value}: needs roles NW, NE, SW, SE, got {sorted(table.row(t))}"
         for t in Transition

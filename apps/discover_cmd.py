@@ -1,0 +1,153 @@
+"""``tilenet discover``: enumerate an array and print its topology as a grid.
+
+Makes the USB tile the root (Enumerate), walks GetNeighbours from it, reads each
+tile's Info and judges every link (:func:`tilenet.host.build_topology`). The grid
+shows each tile's mounting (the arrow is where the tile's own N faces in the
+array: ``^`` 0, ``<`` a quarter turn CCW, ``v`` a half turn, ``>`` three quarters)
+and each link between neighbours: ``---``/``|`` up, ``   ``/blank down or missing,
+``!!!``/``!`` miswired. ``??`` is a tile inside the grid that did not answer. Below
+it come the problems found and the firmware versions. ``--json`` prints the same
+as one JSON document. Exit code 0 if the array is complete and consistent, 4 if
+something is missing, down or miswired, 1 if the port cannot be opened or the
+USB tile does not answer.
+
+Examples::
+
+    tilenet discover --port /dev/ttyACM0
+    tilenet discover --port "$(tilenet sim serve --array 4x4 &)"   # a pty path
+    tilenet discover --port sim://4x4 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from typing import Any
+
+from apps.array_args import add_port_options, run_client
+from firmware_proto.addresses import Port
+from firmware_proto.header import PROTOCOL_VERSION
+from firmware_proto.messages import SCHEMA_FINGERPRINT
+from tilenet.host import ArrayClient, ArrayTopology, LinkStatus
+
+EXIT_INCOMPLETE = 4
+_ARROW = {0: "^", 1: "<", 2: "v", 3: ">"}
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "discover",
+        help="enumerate an array and print its topology (coordinates, mounting, links, versions)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_port_options(p)
+    p.add_argument("--json", action="store_true", help="print the topology as JSON")
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=0.3,
+        metavar="S",
+        help="seconds to let enumeration spread before walking (default 0.3)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    async def main(client: ArrayClient) -> int:
+        await client.enumerate(settle_s=args.settle)
+        topo = await client.discover()
+        if args.json:
+            print(json.dumps(topo.to_dict(), indent=2))
+        else:
+            print(render(topo))
+        return 0 if topo.complete else EXIT_INCOMPLETE
+
+    return run_client(args, "discover", main)
+
+
+def _h_link(topo: ArrayTopology, r: int, c: int) -> str:
+    """The 3 characters between (r, c) and (r, c + 1)."""
+    return _link_mark(topo, (r, c), Port.E, (r, c + 1), Port.W, ("---", "   ", "!!!"))
+
+
+def _v_link(topo: ArrayTopology, r: int, c: int) -> str:
+    """The character between (r, c) and (r + 1, c)."""
+    return _link_mark(topo, (r, c), Port.S, (r + 1, c), Port.N, ("|", " ", "!"))
+
+
+def _link_mark(
+    topo: ArrayTopology,
+    a: tuple[int, int],
+    da: Port,
+    b: tuple[int, int],
+    db: Port,
+    marks: tuple[str, str, str],
+) -> str:
+    ok, down, bad = marks
+    statuses = []
+    for rc, d in ((a, da), (b, db)):
+        tile = topo.tiles.get(rc)
+        rec = tile.link(d) if tile is not None else None
+        statuses.append(rec.status if rec is not None else LinkStatus.DOWN)
+    if LinkStatus.MISWIRED in statuses or LinkStatus.UNASSIGNED in statuses:
+        return bad
+    if all(s is LinkStatus.OK for s in statuses):
+        return ok
+    return down
+
+
+def render(topo: ArrayTopology) -> str:
+    """The grid and the problem list as text (no colour: it goes to logs too)."""
+    rows, cols = topo.grid
+    lines = [
+        f"array {rows}x{cols}, root {topo.root}, {len(topo)} tile(s) answered"
+        + ("" if topo.complete else " - PROBLEMS BELOW")
+    ]
+    lines.append("      " + "".join(f"c{c:<6d}" for c in range(cols)).rstrip())
+    for r in range(rows):
+        cells = []
+        for c in range(cols):
+            tile = topo.tiles.get((r, c))
+            cells.append(f"[{_ARROW[tile.yaw_turns]}{tile.yaw_turns}]" if tile else " ?? ")
+            if c < cols - 1:
+                cells.append(_h_link(topo, r, c))
+        lines.append(f"r{r:<4d} " + "".join(cells))
+        if r < rows - 1:
+            lines.append("      " + "".join(f" {_v_link(topo, r, c)}     " for c in range(cols)))
+    for rc in topo.missing:
+        lines.append(f"missing: tile {rc} did not answer")
+    for addr in topo.unreachable:
+        lines.append(f"unreachable: 0x{addr:04x} was reported by a neighbour but did not answer")
+    for rc, rec in topo.miswired:
+        lines.append(f"miswired: tile {rc} port {rec.port.name}: {rec.reason}")
+    missing = set(topo.missing)
+    for rc, rec in topo.down:
+        nb = (
+            rc[0] + {Port.N: -1, Port.S: 1}.get(rec.direction, 0),
+            rc[1] + {Port.W: -1, Port.E: 1}.get(rec.direction, 0),
+        )
+        if nb not in missing:
+            lines.append(
+                f"down: tile {rc} port {rec.port.name} ({rec.direction.name}): {rec.reason}"
+            )
+    versions: Counter[tuple[str, int, int]] = Counter()
+    for t in topo.tiles.values():
+        if t.info is not None:
+            versions[(t.info.firmware, t.info.protocol_version, t.info.schema_fingerprint)] += 1
+    for (fw, proto, schema), n in sorted(versions.items()):
+        ok = proto == PROTOCOL_VERSION and schema == SCHEMA_FINGERPRINT
+        lines.append(
+            f"firmware: {fw!r} x{n}, protocol {proto}, schema 0x{schema:08x}"
+            + (
+                ""
+                if ok
+                else f"  MISMATCH (host: protocol {PROTOCOL_VERSION}, "
+                f"schema 0x{SCHEMA_FINGERPRINT:08x})"
+            )
+        )
+    no_info = [rc for rc, t in topo.tiles.items() if t.info is None]
+    if no_info:
+        lines.append(f"no Info from: {sorted(no_info)}")
+    return "\n".join(lines)

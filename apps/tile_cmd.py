@@ -1,0 +1,278 @@
+"""``tilenet tile``: one command to one tile, for bring-up.
+
+The USB tile is enumerated first when it reports it is not (``--enumerate auto``,
+the default), so every tile can be addressed by its coordinate. Actions:
+
+* ``ping [--count N]`` — round-trip time of each Ping (ms) and the hop count;
+* ``pose DELTA PHI R [--saturate] [--wait]`` — move to (δ rad, φ rad, r mm) in
+  the array frame; prints the pose taken (φ lowered if saturated);
+* ``hold`` — safe hold at the measured angles; ``stop`` — decelerate and hold;
+* ``vibrate [--amplitude MM] [--frequency HZ]`` — amplitude 0 stops it;
+* ``estop [--all]`` — emergency stop (latched); ``resume`` clears the latches;
+* ``state`` — the StateReport (pose, joint targets and readings, mode, faults,
+  counters);
+* ``calibrate`` — show the stored encoder calibration; with ``--zero Z1,Z2,Z3``
+  (counts 0..16383) and ``--reversed 1,3`` store one; with ``--reference
+  T1,T2,T3`` (rad) compute the zero under which the legs' present readings are
+  those joint angles (hold the legs at a known posture first) and store it.
+
+Exit codes: 0 done, 1 port unavailable or no answer, 2 bad option, 3 refused
+(the Nack code is printed).
+
+Examples::
+
+    tilenet tile --port /dev/ttyACM0 --tile 0,1 ping --count 5
+    tilenet tile --port /dev/pts/7 --tile 3,3 pose 0.5 0.2 100 --wait
+    tilenet tile --port sim://2x2 --tile 1,1 state
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+from typing import Any
+
+from apps.array_args import add_port_options, coord, run_client
+from apps.cli import UsageError
+from firmware_proto.enums import Fault, TileMode
+from firmware_proto.messages import ENCODER_COUNTS
+from tilenet.host import ArrayClient
+
+_ENCODER_LSB = 2 * math.pi / ENCODER_COUNTS
+
+
+def _floats3(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three numbers A,B,C, got {text!r}")
+    return values[0], values[1], values[2]
+
+
+def _counts3(text: str) -> tuple[int, int, int]:
+    try:
+        values = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(0 <= v < ENCODER_COUNTS for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected three encoder counts 0..{ENCODER_COUNTS - 1} as A,B,C, got {text!r}"
+        )
+    return values[0], values[1], values[2]
+
+
+def _legs(text: str) -> tuple[bool, bool, bool]:
+    try:
+        legs = {int(x) for x in text.split(",") if x.strip()}
+    except ValueError:
+        legs = {0}
+    if not legs <= {1, 2, 3}:
+        raise argparse.ArgumentTypeError(f"expected leg numbers 1..3 as e.g. 1,3, got {text!r}")
+    return (1 in legs, 2 in legs, 3 in legs)
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "tile",
+        help="send one bring-up command to one tile (ping, pose, hold, vibrate, estop, state, ...)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_port_options(p)
+    p.add_argument(
+        "--tile", type=coord, default=None, metavar="R,C", help="the tile (default: the root)"
+    )
+    p.add_argument(
+        "--enumerate",
+        choices=("auto", "always", "never"),
+        default="auto",
+        help="enumerate first: if the USB tile is not yet (auto), always, or never",
+    )
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    ping = actions.add_parser("ping", help="round-trip time")
+    ping.add_argument("--count", type=int, default=1, help="how many pings (default 1)")
+    pose = actions.add_parser("pose", help="move to (δ rad, φ rad, r mm), array frame")
+    pose.add_argument("delta", type=float, help="δ, rad, from array +x (east) CCW")
+    pose.add_argument("phi", type=float, help="φ, rad, plate tilt")
+    pose.add_argument("r", type=float, help="r, mm")
+    pose.add_argument("--saturate", action="store_true", help="lower φ instead of refusing")
+    pose.add_argument("--wait", action="store_true", help="wait until the move ends")
+    actions.add_parser("hold", help="safe hold at the measured angles")
+    actions.add_parser("stop", help="decelerate at acc_max and hold")
+    vib = actions.add_parser("vibrate", help="oscillate r (amplitude 0 stops)")
+    vib.add_argument("--amplitude", type=float, default=10.0, help="mm (default 10)")
+    vib.add_argument("--frequency", type=float, default=10.0, help="Hz (default 10)")
+    estop = actions.add_parser("estop", help="emergency stop (latched until resume)")
+    estop.add_argument("--all", action="store_true", help="every tile (broadcast)")
+    actions.add_parser("resume", help="clear the emergency-stop and watchdog latches")
+    actions.add_parser("state", help="print the tile's StateReport")
+    cal = actions.add_parser("calibrate", help="show or store the encoder calibration")
+    how = cal.add_mutually_exclusive_group()
+    how.add_argument("--zero", type=_counts3, metavar="Z1,Z2,Z3", help="zero counts to store")
+    how.add_argument(
+        "--reference",
+        type=_floats3,
+        metavar="T1,T2,T3",
+        help="the legs are now at these joint angles (rad): compute and store the zero",
+    )
+    cal.add_argument(
+        "--reversed", type=_legs, default=None, metavar="LEGS", help="reversed legs, e.g. 1,3"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.action == "ping" and not 1 <= args.count <= 10_000:
+        raise UsageError(f"--count must be 1..10000, got {args.count}")
+    calibrate = args.action == "calibrate"
+    if calibrate and args.reversed is not None and args.zero is None and args.reference is None:
+        raise UsageError("--reversed needs --zero or --reference")
+    tile = args.tile or args.root
+
+    async def main(client: ArrayClient) -> int:
+        await _ensure_enumerated(client, args.enumerate)
+        return await ACTIONS[args.action](client, tile, args)
+
+    return run_client(args, "tile", main)
+
+
+async def _ensure_enumerated(client: ArrayClient, mode: str) -> None:
+    from firmware_proto.addresses import LOCAL
+    from firmware_proto.messages import GetState, StateReport
+
+    if mode == "never":
+        return
+    if mode == "auto":
+        state = await client.session.call(GetState(), dst=LOCAL, expect=StateReport)
+        if not state.faults & Fault.NOT_ENUMERATED:
+            client.session.root = client.address(client.root)
+            return
+    await client.enumerate(settle_s=0.3)
+
+
+async def _ping(client: ArrayClient, tile: tuple[int, int], args: argparse.Namespace) -> int:
+    for i in range(args.count):
+        pong, rtt = await client.ping(tile, nonce=i)
+        print(
+            f"pong from {tile}: nonce {pong.nonce}, {pong.request_hops} hop(s), {rtt * 1e3:.3f} ms"
+        )
+    return 0
+
+
+async def _pose(client: ArrayClient, tile: tuple[int, int], args: argparse.Namespace) -> int:
+    taken = await client.set_pose(tile, (args.delta, args.phi, args.r), saturate=args.saturate)
+    sat = " (saturated: φ lowered)" if taken.saturated else ""
+    print(
+        f"pose taken by {tile}: δ {taken.delta:.4f} rad, φ {taken.phi:.4f} rad, "
+        f"r {taken.r:.2f} mm{sat}"
+    )
+    if args.wait:
+        await asyncio.sleep(0.05)
+        while True:  # poll: the tile has no "move done" notification
+            state = await client.state(tile)
+            if not state.moving:
+                break
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.2)  # the legs lag the setpoint profile by a few ms
+        state = await client.state(tile)
+        print(f"reached: δ {state.delta:.4f} rad, φ {state.phi:.4f} rad, r {state.r:.2f} mm")
+    return 0
+
+
+async def _simple(client: ArrayClient, tile: tuple[int, int], args: argparse.Namespace) -> int:
+    action = args.action
+    if action == "hold":
+        await client.hold(tile)
+    elif action == "stop":
+        await client.stop(tile)
+    elif action == "resume":
+        await client.resume(tile)
+    elif action == "vibrate":
+        await client.vibrate(tile, args.amplitude, args.frequency)
+    elif action == "estop":
+        if args.all:
+            await client.estop(None)
+            print("emergency stop broadcast to every tile (not acknowledged)")
+            return 0
+        await client.estop(tile)
+    print(f"{action}: acknowledged by {tile}")
+    return 0
+
+
+async def _state(client: ArrayClient, tile: tuple[int, int], args: argparse.Namespace) -> int:
+    s = await client.state(tile)
+    faults = [str(f.name) for f in Fault if f and s.faults & f] or ["none"]
+    print(
+        f"tile {tile}: mode {TileMode(s.mode).name}, moving {s.moving}, faults {', '.join(faults)}"
+    )
+    print(f"  pose (array frame): δ {s.delta:.4f} rad, φ {s.phi:.4f} rad, r {s.r:.2f} mm")
+    print("  joint target   (rad): " + ", ".join(f"{x:.4f}" for x in s.joint_target))
+    print("  joint measured (rad): " + ", ".join(f"{x:.4f}" for x in s.joint_measured))
+    errors = sum(s.decode_errors)
+    print(f"  executed {s.executed}, route drops {s.route_drops}, decode errors {errors}")
+    return 0
+
+
+async def _calibrate(client: ArrayClient, tile: tuple[int, int], args: argparse.Namespace) -> int:
+    if args.zero is None and args.reference is None:
+        cal = await client.calibration(tile)
+        rev = [i + 1 for i, r in enumerate(cal.reversed) if r] or "none"
+        print(
+            f"tile {tile}: zero counts {list(cal.zero)}, reversed legs {rev}, "
+            f"persisted {cal.persisted}"
+        )
+        return 0
+    if args.zero is not None:
+        zero: tuple[int, int, int] = args.zero
+        reversed_ = args.reversed or (False, False, False)
+    else:
+        cal = await client.calibration(tile)
+        state = await client.state(tile)
+        reversed_ = args.reversed if args.reversed is not None else tuple(cal.reversed)
+        zero = _zero_for_reference(
+            cal.zero, cal.reversed, state.joint_measured, args.reference, reversed_
+        )
+    await client.set_calibration(tile, zero, reversed_)
+    print(
+        f"calibration stored on {tile}: zero counts {list(zero)}, "
+        f"reversed legs {[i + 1 for i, r in enumerate(reversed_) if r] or 'none'}"
+    )
+    return 0
+
+
+def _zero_for_reference(
+    old_zero: tuple[int, ...],
+    old_reversed: tuple[bool, ...],
+    measured: tuple[float, ...],
+    reference: tuple[float, float, float],
+    new_reversed: tuple[bool, ...],
+) -> tuple[int, int, int]:
+    """Zero counts under which the raw readings behind ``measured`` read as ``reference``.
+
+    raw = zero_old + dir_old·θ_measured (encoder counts, mod one turn);
+    zero_new = raw − dir_new·θ_reference.
+    """
+    out = []
+    for z, rev_old, th, ref, rev_new in zip(
+        old_zero, old_reversed, measured, reference, new_reversed, strict=True
+    ):
+        raw = z * _ENCODER_LSB + (-1.0 if rev_old else 1.0) * th
+        new = raw - (-1.0 if rev_new else 1.0) * ref
+        out.append(round(new / _ENCODER_LSB) % ENCODER_COUNTS)
+    return out[0], out[1], out[2]
+
+
+ACTIONS = {
+    "ping": _ping,
+    "pose": _pose,
+    "hold": _simple,
+    "stop": _simple,
+    "vibrate": _simple,
+    "estop": _simple,
+    "resume": _simple,
+    "state": _state,
+    "calibrate": _calibrate,
+}

@@ -1,0 +1,67 @@
+"""State streaming: StreamState(rate) sends StateReports to the requester within the link budget."""
+
+from __future__ import annotations
+
+import asyncio
+
+from firmware_proto import messages as m
+from firmware_proto.budget import max_stream_rate_hz
+from firmware_proto.conformance.case import CaseSkipped, case, require
+from firmware_proto.conformance.clauses import clause
+from firmware_proto.conformance.endpoint import Endpoint
+from firmware_proto.enums import Capability
+
+#: Requested stream rate, Hz; below the 1 Mbaud cap for up to 32 tiles (13 Hz at 32).
+_RATE_HZ = 10.0
+#: Array size a tile assumes when Enumerate gave none (§1.3).
+_UNKNOWN_SIZE_TILES = 1024
+#: How long the stream is counted, s.
+_WINDOW_S = 2.0
+
+
+def _reports_from(frames: list[m.Message], tile: int) -> int:
+    return sum(1 for f in frames if f.src == tile and isinstance(f.body, m.StateReport))
+
+
+@case(
+    "state.stream",
+    clause=clause("state.stream"),
+    title="StreamState(rate) streams StateReport at the granted rate until StreamState(0)",
+)
+async def stream(ep: Endpoint) -> None:
+    rule = clause("state.stream")
+    tile = ep.topology.farthest
+    if not ep.has_capability(tile, Capability.STREAM_STATE):
+        raise CaseSkipped("the tile lacks Capability.STREAM_STATE")
+    ep.touched(tile)
+    # §1.3: the cap is for the array size given in Enumerate; without one, 1024 tiles.
+    grid = ep.options.expected_grid
+    cap = max_stream_rate_hz(grid[0] * grid[1] if grid else _UNKNOWN_SIZE_TILES)
+    expected = min(_RATE_HZ, cap)
+    ep.session.drain_unsolicited()
+    with ep.session.capture() as seen:
+        await ep.command(tile, m.StreamState(_RATE_HZ))
+        await asyncio.sleep(_WINDOW_S)
+        await ep.command(tile, m.StreamState(0.0))
+        streamed = _reports_from(seen, tile)
+        await asyncio.sleep(0.2)  # reports already on the way may still arrive
+        after_stop = _reports_from(seen, tile)
+        await asyncio.sleep(1.0)
+        late = _reports_from(seen, tile) - after_stop
+    lo, hi = int(expected * _WINDOW_S * 0.6), int(expected * _WINDOW_S * 1.4) + 1
+    require(
+        lo <= streamed <= hi,
+        rule,
+        f"StateReports from tile 0x{tile:04x} in {_WINDOW_S:g} s at {expected:.3g} Hz",
+        expected=f"{lo}..{hi}",
+        got=streamed,
+    )
+    queued = [f for f in ep.session.drain_unsolicited() if isinstance(f.body, m.StateReport)]
+    require(
+        len(queued) >= streamed,
+        rule,
+        "streamed reports delivered to the host session's unsolicited queue",
+        expected=f"≥ {streamed}",
+        got=len(queued),
+    )
+    require(late == 0, rule, "StateReports after StreamState(0)", expected=0, got=late)

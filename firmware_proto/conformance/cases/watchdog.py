@@ -1,0 +1,87 @@
+"""Heartbeat watchdog: armed by the first heartbeat, trips to safe hold, latched until Resume."""
+
+from __future__ import annotations
+
+import asyncio
+
+from firmware_proto import messages as m
+from firmware_proto.conformance.case import case, require
+from firmware_proto.conformance.clauses import clause
+from firmware_proto.conformance.endpoint import NEUTRAL, Endpoint
+from firmware_proto.enums import ConfigKey, Fault, NackCode, TileMode
+
+
+def _latched(s: m.StateReport) -> bool:
+    return bool(s.faults & Fault.WATCHDOG_LATCHED)
+
+
+@case(
+    "states.heartbeat_loss",
+    clause=clause("states.watchdog"),
+    title="heartbeat loss → safe hold, latched through later heartbeats until Resume",
+    budget_s=40.0,
+)
+async def heartbeat_loss(ep: Endpoint) -> None:
+    rule = clause("states.watchdog")
+    tiles = ep.tiles
+    timeout = max([await ep.config(t, ConfigKey.HEARTBEAT_TIMEOUT) for t in tiles])
+    for tile in tiles:
+        ep.touched(tile)
+    # Fed: the watchdog must not trip while heartbeats arrive every timeout/4. They are
+    # broadcast, as §8.2 advises, so every tile is fed at once whatever the array size.
+    for _ in range(8):
+        await ep.session.broadcast(m.Heartbeat())
+        await asyncio.sleep(timeout / 4)
+    for tile in tiles:
+        s = await ep.state(tile)
+        require(
+            not _latched(s) and s.mode != TileMode.SAFE_HOLD,
+            rule,
+            f"tile 0x{tile:04x} while heartbeats arrive",
+            expected="not latched",
+            got=f"{s.mode.name}, {Fault(s.faults)!r}",
+        )
+    # Starved: every tile trips within timeout (+ margin for one setpoint period and polling).
+    await asyncio.sleep(timeout)
+    for tile in tiles:
+        s, ok = await ep.wait_state(tile, _latched, within_s=max(0.25, timeout))
+        require(
+            ok and s.mode == TileMode.SAFE_HOLD,
+            rule,
+            f"tile 0x{tile:04x} after {timeout:g} s without heartbeat",
+            expected="SAFE_HOLD with WATCHDOG_LATCHED",
+            got=f"{s.mode.name}, {Fault(s.faults)!r}",
+        )
+    # Latched: heartbeats do not clear it, motion is refused.
+    for _ in range(2):
+        await ep.session.broadcast(m.Heartbeat())
+        await asyncio.sleep(timeout / 4)
+    for tile in tiles:
+        s = await ep.state(tile)
+        require(
+            _latched(s),
+            rule,
+            f"tile 0x{tile:04x} after a heartbeat while latched",
+            expected="still WATCHDOG_LATCHED",
+            got=f"{s.mode.name}, {Fault(s.faults)!r}",
+        )
+        reply = await ep.session.request(m.SetPose(*NEUTRAL), dst=tile)
+        got = reply.body
+        require(
+            isinstance(got, m.Nack) and got.code == NackCode.LATCHED,
+            rule,
+            f"SetPose to tile 0x{tile:04x} while latched",
+            expected="Nack LATCHED",
+            got=got,
+        )
+    # Resume clears the latch.
+    for tile in tiles:
+        await ep.command(tile, m.Resume())
+        s = await ep.state(tile)
+        require(
+            not _latched(s),
+            rule,
+            f"tile 0x{tile:04x} after Resume",
+            expected="WATCHDOG_LATCHED clear",
+            got=Fault(s.faults),
+        )

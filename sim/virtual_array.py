@@ -1,0 +1,592 @@
+"""A virtual array: N×M tile agents wired by simulated cables, motors in one bank.
+
+Owned by the virtual-array engineer (issue 4); the first minimal version came
+from the tile-agent engineer and its API (``VirtualArray(rows, cols, config)``,
+``host``, ``agents``/``agent()``/``tiles()``, ``drivers``, ``bus``, ``cut``,
+``restore``, ``kill``, ``restart``) is kept.
+
+:class:`VirtualArray` builds, for ``rows × cols`` tiles,
+
+* one :class:`sim.bus.SimBus` with a UART cable between every pair of
+  edge-adjacent tiles (array E of (r, c) ↔ array W of (r, c + 1), array S of
+  (r, c) ↔ array N of (r + 1, c)), each plugged into the *physical* port that
+  faces that way given the tile's mounting yaw
+  (:func:`firmware_proto.addresses.port_of_direction`) — unless a
+  :class:`Rewire` of the config plugs it somewhere else (a miswired array) —
+  and one USB cable from the node ``"host"`` to the root tile (default (0, 0));
+* one :class:`sim.motors.SimMotors` bank (:attr:`VirtualArray.motors`) of
+  3 motors per present tile, each tile's :class:`sim.motors.SimMotorDriver` a
+  slice of it (the bank integrates all legs in one vectorised step), started at
+  the neutral pose's joint angles; the surface physics loads the legs through
+  ``motors.external_torque`` and reads :meth:`VirtualArray.joint_angles` /
+  :meth:`VirtualArray.poses` (arrays of shape (rows, cols, 3));
+* one :class:`tilenet.agent.TileAgent` per present tile, run under the array's
+  own ``asyncio.TaskGroup`` while the array is entered (``async with``).
+
+Missing tiles (``config.missing``) have no agent; their cables exist but the
+bus node is dead from the start (a neighbour's port is connected to silence).
+Mounting yaws come from ``config.array.mounting_yaw``. Everything runs on the
+event loop's clock: under ``looptime`` (:func:`run_virtual`) the array is
+deterministic for a seed and runs faster than real time; on a normal loop it
+runs in real time (the pty bridge, ``tilenet sim serve``).
+
+The host's end of the USB cable is :attr:`VirtualArray.host`, a
+:class:`firmware_proto.link.Link`. :func:`open_sim_array_link` is the hook of
+the ``sim://ROWSxCOLS`` link scheme (:mod:`sim.link_scheme`): it starts an
+array and returns a Link whose ``close()`` stops it.
+
+Frames and units: joint angles rad (from the tile base plane); poses
+(δ rad, φ rad, r mm) in the **array** frame unless a name says ``tile``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import math
+from collections.abc import Callable, Coroutine, Iterable, Mapping
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, TypeVar
+
+import looptime
+import numpy as np
+from numpy.typing import NDArray
+
+from firmware_proto.addresses import Port, port_of_direction
+from firmware_proto.constants import DEFAULT_BAUD
+from firmware_proto.enums import TileMode
+from firmware_proto.link import Link, LinkClosed
+from sim.bus import UART_LATENCY, USB_LATENCY, FaultModel, SimBus, SimLink
+from sim.motors import MotorParams, SimMotorDriver, SimMotors
+from tilenet.agent import AgentConfig, AgentFaults, MemoryStore, TileAgent
+from tilenet.agent.faults import NO_FAULTS
+from tilenet.agent.ticker import SharedTicker
+from tilenet.geometry import ArrayGeometry
+from tilenet.kinematics import joint_angles_from_pose, pose_from_joint_angles
+
+__all__ = [
+    "HOST_NODE",
+    "RecordingDriver",
+    "Rewire",
+    "SimArrayLink",
+    "VirtualArray",
+    "VirtualArrayConfig",
+    "open_sim_array_link",
+    "run_virtual",
+    "swapped_ports",
+    "tile_node",
+]
+
+#: Bus node name of the host.
+HOST_NODE = "host"
+
+Coord = tuple[int, int]
+FloatArray = NDArray[np.float64]
+T = TypeVar("T")
+
+_CARDINAL = (Port.N, Port.E, Port.S, Port.W)
+
+
+def tile_node(row: int, col: int) -> str:
+    """Bus node name of tile (row, col)."""
+    return f"t{row}_{col}"
+
+
+@dataclass(frozen=True)
+class Rewire:
+    """A wiring mistake: at ``tile``, the cable meant for physical port ``intended``
+    is plugged into physical port ``actual`` (ports in the tile's own frame).
+
+    Used in pairs to swap two cables at one tile (:func:`swapped_ports`), or alone
+    to plug a cable into a port that should have stayed empty.
+    """
+
+    tile: Coord
+    intended: Port
+    actual: Port
+
+    def __post_init__(self) -> None:
+        if self.intended is Port.USB or self.actual is Port.USB:
+            raise ValueError(f"Rewire at {self.tile}: only cardinal ports can be rewired")
+
+
+def swapped_ports(tile: Coord, a: Port, b: Port) -> tuple[Rewire, Rewire]:
+    """The cables of physical ports ``a`` and ``b`` of ``tile`` plugged into each other's port."""
+    return (Rewire(tile, a, b), Rewire(tile, b, a))
+
+
+@dataclass(frozen=True)
+class VirtualArrayConfig:
+    """How the virtual array is built (geometry, agents, links, faults).
+
+    ``array``: geometry (its rows/cols are replaced by the array's size; its
+    ``mounting_yaw`` gives each tile's yaw). ``agent``: every agent's config.
+    ``baud`` (bit/s), ``latency`` (s) of the UART cables; ``usb_latency`` (s).
+    ``faults``: the fault model of every UART cable (``usb_faults`` for USB).
+    ``tile_faults``: deliberate agent misbehaviours per tile (default
+    ``all_faults``, itself default none). ``missing``: tiles left out.
+    ``rewire``: wiring mistakes (:class:`Rewire`). ``root``: the tile the host's
+    USB is plugged into. ``seed``: the bus fault seed. ``neutral``: start pose
+    (δ rad, φ rad, r mm; tile frame = array frame at φ = 0). ``motor_params``:
+    the motor model. ``record_setpoints``: keep every setpoint each driver
+    receives (:attr:`VirtualArray.setpoint_log`; costs memory, for tests).
+    ``shared_ticker``: tick every agent's setpoint loop from one
+    :class:`tilenet.agent.ticker.SharedTicker` (one wake-up per period for the
+    whole array: cheaper, but every tile ticks in phase, unlike hardware whose
+    tiles' loops run on independent phases; default off).
+    """
+
+    array: ArrayGeometry = field(default_factory=ArrayGeometry)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    baud: float = DEFAULT_BAUD
+    latency: float = UART_LATENCY
+    usb_latency: float = USB_LATENCY
+    faults: FaultModel = field(default_factory=FaultModel)
+    usb_faults: FaultModel = field(default_factory=FaultModel)
+    tile_faults: Mapping[Coord, AgentFaults] = field(default_factory=dict)
+    all_faults: AgentFaults = NO_FAULTS
+    missing: frozenset[Coord] = frozenset()
+    rewire: tuple[Rewire, ...] = ()
+    root: Coord = (0, 0)
+    seed: int = 0
+    neutral: tuple[float, float, float] = (0.0, 0.0, 90.0)
+    motor_params: MotorParams | None = None
+    record_setpoints: bool = False
+    shared_ticker: bool = False
+
+
+#: One recorded setpoint: (loop time s, θ1, θ2, θ3 rad).
+SetpointRecord = tuple[float, float, float, float]
+
+
+class RecordingDriver:
+    """A :class:`SimMotorDriver` that also appends every commanded θ to ``log``.
+
+    It records what the agent *emits*, before the motor model, so a test can
+    check the firmware rule "no setpoint outside the θ limits" over every tick.
+    """
+
+    def __init__(self, inner: SimMotorDriver, log: list[SetpointRecord]) -> None:
+        self.inner = inner
+        self.log = log
+
+    def command(self, theta: FloatArray, velocity_ff: FloatArray, now: float) -> None:
+        self.log.append((now, float(theta[0]), float(theta[1]), float(theta[2])))
+        self.inner.command(theta, velocity_ff, now)
+
+    def __getattr__(self, name: str) -> Any:
+        # Everything else (read_angles, energise, calibration, ...) is the inner driver's.
+        return getattr(self.inner, name)
+
+
+class VirtualArray:
+    """``rows × cols`` tile agents on a simulated bus (see the module docstring).
+
+    Use as ``async with VirtualArray(4, 4) as va: ... va.host ...``; leaving the
+    block closes every agent (motors left in safe hold: energised, holding the
+    last measured angles) and waits for them.
+    """
+
+    def __init__(self, rows: int, cols: int, config: VirtualArrayConfig | None = None) -> None:
+        cfg = config or VirtualArrayConfig()
+        if not (1 <= rows <= 64 and 1 <= cols <= 64):
+            raise ValueError(f"array size must be 1..64 × 1..64, got {rows}×{cols}")
+        if cfg.root in cfg.missing or not (0 <= cfg.root[0] < rows and 0 <= cfg.root[1] < cols):
+            raise ValueError(f"root tile {cfg.root} must be a present tile of {rows}×{cols}")
+        for rc in cfg.missing:
+            if not (0 <= rc[0] < rows and 0 <= rc[1] < cols):
+                raise ValueError(f"missing tile {rc} is not a tile of {rows}×{cols}")
+        self.rows = rows
+        self.cols = cols
+        self.config = cfg
+        geom = cfg.array
+        if (geom.rows, geom.cols) != (rows, cols):
+            if geom.mounting_yaw is not None:
+                raise ValueError(
+                    f"array.mounting_yaw is {geom.rows}×{geom.cols}, the array is {rows}×{cols}"
+                )
+            geom = geom.model_copy(update={"rows": rows, "cols": cols})
+        self.geometry = geom
+        self.bus = SimBus(seed=cfg.seed)
+        #: Present tiles, row-major.
+        self.coords: list[Coord] = [
+            (r, c) for r in range(rows) for c in range(cols) if (r, c) not in cfg.missing
+        ]
+        sol = joint_angles_from_pose(cfg.neutral[0], cfg.neutral[1], cfg.neutral[2], geom.tile)
+        if not bool(sol.ok):
+            raise ValueError(f"neutral pose {cfg.neutral} is not reachable")
+        self._start_angles = np.tile(
+            np.asarray(sol.theta, dtype=np.float64).reshape(3), len(self.coords)
+        )
+        self.motors = self._new_bank(_loop_time_or_zero())
+        #: Bank slice index of each present tile (motors 3i..3i+2).
+        self.index: dict[Coord, int] = {rc: i for i, rc in enumerate(self.coords)}
+        self.drivers: dict[Coord, SimMotorDriver] = {}
+        self.stores: dict[Coord, MemoryStore] = {}
+        #: Every setpoint each tile's driver received (only with ``record_setpoints``).
+        self.setpoint_log: dict[Coord, list[SetpointRecord]] = {}
+        for i, rc in enumerate(self.coords):
+            self.drivers[rc] = SimMotorDriver(self.motors, first=3 * i)
+            self.stores[rc] = MemoryStore()
+            if cfg.record_setpoints:
+                self.setpoint_log[rc] = []
+        self._links = self._wire(rows, cols, geom, cfg)
+        host_end, root_end = self.bus.usb(
+            HOST_NODE, tile_node(*cfg.root), latency=cfg.usb_latency, faults=cfg.usb_faults
+        )
+        self._links[cfg.root][Port.USB] = root_end
+        #: The host's end of the USB cable to the root tile.
+        self.host: SimLink = host_end
+        #: The shared setpoint ticker (``config.shared_ticker``), else None.
+        self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
+        self.agents: dict[Coord, TileAgent] = {}
+        for rc in self.coords:
+            self.agents[rc] = self._make_agent(rc, self._links[rc])
+        self._tg: asyncio.TaskGroup | None = None
+        self._tasks: dict[Coord, asyncio.Task[None]] = {}
+        self._started_once = False
+        self._ticker_task: asyncio.Task[None] | None = None
+
+    def _new_bank(self, start_time: float) -> SimMotors:
+        # The bank integrates from start_time: it must be the loop's clock at start,
+        # or a real-time loop (clock = seconds since boot) would integrate hours.
+        return SimMotors(
+            3 * len(self.coords),
+            self.config.motor_params,
+            start_time=start_time,
+            start_angles=self._start_angles,
+        )
+
+    def _wire(
+        self, rows: int, cols: int, geom: ArrayGeometry, cfg: VirtualArrayConfig
+    ) -> dict[Coord, dict[Port, Link | None]]:
+        """Build every UART cable; return each tile's physical port → Link."""
+        plug: dict[Coord, dict[Port, Port]] = {}
+        for rw in cfg.rewire:
+            if not (0 <= rw.tile[0] < rows and 0 <= rw.tile[1] < cols):
+                raise ValueError(f"rewired tile {rw.tile} is not a tile of {rows}×{cols}")
+            plug.setdefault(rw.tile, {})[rw.intended] = rw.actual
+        links: dict[Coord, dict[Port, Link | None]] = {
+            (r, c): {} for r in range(rows) for c in range(cols)
+        }
+        for r in range(rows):
+            for c in range(cols):
+                for direction, (dr, dc) in ((Port.E, (0, 1)), (Port.S, (1, 0))):
+                    nb = (r + dr, c + dc)
+                    if not (nb[0] < rows and nb[1] < cols):
+                        continue
+                    back = Port.W if direction is Port.E else Port.N
+                    pa = port_of_direction(direction, geom.yaw_turns(r, c))
+                    pb = port_of_direction(back, geom.yaw_turns(*nb))
+                    pa = plug.get((r, c), {}).get(pa, pa)
+                    pb = plug.get(nb, {}).get(pb, pb)
+                    for rc, p in (((r, c), pa), (nb, pb)):
+                        if p in links[rc]:
+                            raise ValueError(f"rewire puts two cables into port {p.name} of {rc}")
+                    end_a, end_b = self.bus.cable(
+                        tile_node(r, c),
+                        tile_node(*nb),
+                        a_port=pa.name,
+                        b_port=pb.name,
+                        baud=cfg.baud,
+                        latency=cfg.latency,
+                        faults=cfg.faults,
+                    )
+                    links[(r, c)][pa] = end_a
+                    links[nb][pb] = end_b
+        return links
+
+    def _make_agent(self, rc: Coord, links: Mapping[Port, Link | None]) -> TileAgent:
+        cfg = self.config
+        r, c = rc
+        driver: Any = self.drivers[rc]
+        if cfg.record_setpoints:
+            driver = RecordingDriver(self.drivers[rc], self.setpoint_log[rc])
+        return TileAgent(
+            links,
+            driver,
+            array=self.geometry,
+            config=cfg.agent,
+            store=self.stores[rc],
+            unique_id=b"sim" + bytes([r, c]),
+            faults=cfg.tile_faults.get(rc, cfg.all_faults),
+            name=tile_node(r, c),
+            ticker=self.ticker,
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def running(self) -> bool:
+        """True while the array is entered."""
+        return self._tg is not None
+
+    async def __aenter__(self) -> VirtualArray:
+        now = asyncio.get_running_loop().time()
+        if abs(self.motors.time - now) > 1.0 and not self._started_once:
+            # Built outside this loop's time base: restart the (untouched) bank at now.
+            torque = self.motors.external_torque
+            self.motors = self._new_bank(now)
+            self.motors.external_torque = torque
+            for drv in self.drivers.values():
+                drv.bank = self.motors
+        self._started_once = True
+        tg = asyncio.TaskGroup()
+        await tg.__aenter__()
+        self._tg = tg
+        for rc in self.config.missing:
+            self.bus.kill(tile_node(*rc))
+        if self.ticker is not None:
+            self._ticker_task = tg.create_task(self.ticker.run(), name="shared ticker")
+        for rc, agent in self.agents.items():
+            self._tasks[rc] = tg.create_task(agent.run(), name=agent.name)
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        for agent in self.agents.values():
+            agent.close()
+        if self._ticker_task is not None:
+            self._ticker_task.cancel()
+            self._ticker_task = None
+        tg, self._tg = self._tg, None
+        if tg is not None:
+            await tg.__aexit__(exc_type, exc, tb)
+
+    # ------------------------------------------------------------------ access
+
+    def agent(self, row: int, col: int) -> TileAgent:
+        """The agent of tile (row, col) (KeyError for a missing tile)."""
+        return self.agents[(row, col)]
+
+    def tiles(self) -> Iterable[tuple[Coord, TileAgent]]:
+        """(coordinate, agent) of every present tile, row-major."""
+        return self.agents.items()
+
+    @property
+    def now(self) -> float:
+        """The running loop's time, s."""
+        return asyncio.get_running_loop().time()
+
+    def joint_angles(self, *, measured: bool = False) -> FloatArray:
+        """Every tile's joint angles, shape (rows, cols, 3), rad; NaN for missing tiles.
+
+        ``measured=False``: the true (unquantised) leg angles of the motor model
+        (for physics); ``True``: what each tile's encoders read, through its
+        calibration (what the tile itself believes).
+        """
+        now = self.now
+        self.motors.advance(now)
+        out = np.full((self.rows, self.cols, 3), np.nan)
+        if measured:
+            for rc, drv in self.drivers.items():
+                out[rc] = drv.read_angles(now)
+        else:
+            q = self.motors.q.reshape(-1, 3)
+            for rc, i in self.index.items():
+                out[rc] = q[i]
+        return out
+
+    def poses(self, *, measured: bool = False) -> FloatArray:
+        """Every tile's plate pose by forward kinematics, shape (rows, cols, 3).
+
+        (δ rad in [−π, π), φ rad, r mm) in the **array** frame (δ_tile + mounting
+        yaw); NaN for missing tiles. ``measured`` as in :meth:`joint_angles`.
+        """
+        theta = self.joint_angles(measured=measured)
+        present = ~np.isnan(theta[..., 0])
+        out = np.full_like(theta, np.nan)
+        if not present.any():
+            return out
+        d, p, r = pose_from_joint_angles(theta[present], self.geometry.tile)
+        yaw = np.array(
+            [[self.geometry.yaw(row, col) for col in range(self.cols)] for row in range(self.rows)]
+        )[present]
+        out[present, 0] = (np.asarray(d) + yaw + math.pi) % (2 * math.pi) - math.pi
+        out[present, 1] = p
+        out[present, 2] = r
+        return out
+
+    def in_safe_hold(self) -> dict[Coord, bool]:
+        """Per present tile: motors energised and the agent reports SAFE_HOLD or ESTOP."""
+        return {
+            rc: self.drivers[rc].energised and a.mode in (TileMode.SAFE_HOLD, TileMode.ESTOP)
+            for rc, a in self.agents.items()
+        }
+
+    def expected_port(self, rc: Coord, direction: Port) -> Port:
+        """Physical port of tile ``rc`` that faces array ``direction`` (given its yaw)."""
+        return port_of_direction(direction, self.geometry.yaw_turns(*rc))
+
+    def wiring(self, rc: Coord) -> dict[Port, Port | None]:
+        """Physical port → array direction its cable actually runs in (None: no cable)."""
+        out: dict[Port, Port | None] = dict.fromkeys(_CARDINAL)
+        for name, cable in self.bus.cables.items():
+            if cable.kind != "uart" or tile_node(*rc) not in (cable.a, cable.b):
+                continue
+            mine, other = (cable.a, cable.b) if cable.a == tile_node(*rc) else (cable.b, cable.a)
+            port = Port[name.split(f"{mine}:")[1].split("-")[0]]
+            r2, c2 = (int(x) for x in other[1:].split("_"))
+            out[port] = _direction_between(rc, (r2, c2))
+        return out
+
+    # ------------------------------------------------------------------ faults
+
+    def cut(self, a: Coord, b: Coord) -> None:
+        """Cut the cable between tiles ``a`` and ``b`` (neither end notices at once)."""
+        self.bus.cut(tile_node(*a), tile_node(*b))
+
+    def restore(self, a: Coord, b: Coord) -> None:
+        """Reconnect the cable between tiles ``a`` and ``b``."""
+        self.bus.restore(tile_node(*a), tile_node(*b))
+
+    def kill(self, rc: Coord) -> None:
+        """Power tile ``rc`` off: its agent stops (motors held), its links go dead."""
+        self.bus.kill(tile_node(*rc))
+        self.agents[rc].close()
+
+    def restart(self, rc: Coord) -> None:
+        """Power tile ``rc`` back on: a fresh agent (same store, so calibration persists)."""
+        if self._tg is None:
+            raise RuntimeError("restart() needs the array to be running (inside async with)")
+        self.bus.restart(tile_node(*rc))
+        agent = self._make_agent(rc, self._links[rc])
+        self.agents[rc] = agent
+        self._tasks[rc] = self._tg.create_task(agent.run(), name=agent.name)
+
+
+def _loop_time_or_zero() -> float:
+    try:
+        return asyncio.get_running_loop().time()
+    except RuntimeError:
+        return 0.0
+
+
+def _direction_between(a: Coord, b: Coord) -> Port:
+    step = (b[0] - a[0], b[1] - a[1])
+    return {(-1, 0): Port.N, (0, 1): Port.E, (1, 0): Port.S, (0, -1): Port.W}[step]
+
+
+# ---------------------------------------------------------------------- running
+
+
+def run_virtual(main: Callable[[], Coroutine[Any, Any, T]], *, start: float = 0.0) -> T:
+    """Run ``main()`` to completion on a fresh ``looptime`` loop (virtual time from ``start`` s).
+
+    Sleeps cost no wall time: the clock jumps to the next timer whenever the loop
+    is idle, so a virtual array runs as fast as its CPU work allows and is
+    deterministic for a seed. Real I/O (pseudo-terminals) does not mix with it.
+    """
+    loop = looptime.new_event_loop(start=start)
+    try:
+        return loop.run_until_complete(main())
+    finally:
+        with contextlib.suppress(Exception):
+            loop.run_until_complete(loop.shutdown_asyncgens())
+        loop.close()
+
+
+# ---------------------------------------------------------------------- sim:// hook
+
+
+class SimArrayLink(Link):
+    """The host's USB Link to a running :class:`VirtualArray`; ``close()`` stops the array.
+
+    The array runs in one supervisor task created on open and owned by this
+    link (a Link factory returns an object, not a context, so the link is the
+    owner): it enters the array's TaskGroup and waits for :meth:`close`, which
+    then waits for every agent to end in safe hold. A failure of the array is
+    re-raised by :meth:`close`.
+    """
+
+    def __init__(self, array: VirtualArray, url: str) -> None:
+        self.array = array
+        self.url = url
+        self.max_frame = array.host.max_frame
+        self._inner = array.host
+        self._stop = asyncio.Event()
+        self._started = asyncio.Event()
+        self._closed = False
+        self._runner: asyncio.Task[None] | None = None
+
+    async def _start(self) -> None:
+        self._runner = asyncio.get_running_loop().create_task(
+            self._serve(), name=f"virtual array {self.url}"
+        )
+        await self._started.wait()
+
+    async def _serve(self) -> None:
+        try:
+            async with self.array:
+                self._started.set()
+                await self._stop.wait()
+        finally:
+            self._started.set()
+
+    @property
+    def is_open(self) -> bool:
+        return not self._closed and self._inner.is_open
+
+    async def send(self, frame: bytes) -> None:
+        if self._closed:
+            raise LinkClosed(self.url, "link was closed")
+        await self._inner.send(frame)
+
+    async def receive(self) -> bytes:
+        if self._closed:
+            raise LinkClosed(self.url, "link was closed")
+        return await self._inner.receive()
+
+    async def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        await self._inner.close()
+        self._stop.set()
+        runner, self._runner = self._runner, None
+        if runner is not None:
+            await runner
+
+
+async def open_sim_array_link(spec: Any, **options: Any) -> Link:
+    """The ``sim://`` hook: start a virtual array for ``spec`` and return the host's Link.
+
+    ``spec`` is a :class:`sim.link_scheme.SimArraySpec` (size, seed, baud,
+    latencies, fault model). ``options`` may give ``config``
+    (:class:`VirtualArrayConfig`, the spec's link fields replace its own),
+    ``root`` (row, col) and ``yaws`` ({(row, col): quarter turns}). The array
+    runs on the caller's loop: virtual time under ``looptime``, real time
+    otherwise. Closing the Link stops the array (motors in safe hold).
+    """
+    base: VirtualArrayConfig = options.pop("config", None) or VirtualArrayConfig()
+    root = options.pop("root", None)
+    yaws = options.pop("yaws", None)
+    if options:
+        raise TypeError(f"unknown sim:// option(s): {', '.join(sorted(options))}")
+    geom = base.array
+    if (geom.rows, geom.cols) != (spec.rows, spec.cols):
+        geom = geom.model_copy(update={"rows": spec.rows, "cols": spec.cols, "mounting_yaw": None})
+    if yaws:
+        geom = geom.with_yaws(yaws)
+    if getattr(spec, "strain_margin", None) is not None:
+        geom = geom.model_copy(update={"strain_margin": float(spec.strain_margin)})
+    cfg = dataclasses.replace(
+        base,
+        array=geom,
+        baud=float(spec.baud),
+        latency=spec.latency,
+        usb_latency=spec.usb_latency,
+        faults=spec.faults,
+        root=tuple(root) if root is not None else base.root,
+        seed=spec.seed,
+    )
+    url = f"sim://{spec.rows}x{spec.cols}"
+    link = SimArrayLink(VirtualArray(spec.rows, spec.cols, cfg), url)
+    await link._start()
+    return link

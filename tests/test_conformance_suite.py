@@ -1,0 +1,105 @@
+"""The conformance suite against the virtual array: the healthy agent passes, each faulty one fails.
+
+Each run opens a ``sim://`` endpoint through the link registry, exactly as a user
+would, on a looptime (virtual time) loop chosen by the runner. Faulty agents are
+injected through the sim scheme's ``config`` option (a VirtualArrayConfig).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from firmware_proto.conformance.endpoint import SuiteOptions
+from firmware_proto.conformance.runner import Outcome, SuiteResult, run_suite_sync, select_cases
+from sim.virtual_array import VirtualArrayConfig
+from tilenet.agent import AgentFaults
+
+MULTI_TILE = {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"}
+
+
+def run(url: str, faults: AgentFaults | None = None) -> SuiteResult:
+    options: dict[str, object] = {}
+    if faults is not None:
+        options["config"] = VirtualArrayConfig(all_faults=faults)
+    return run_suite_sync(SuiteOptions(url, link_options=options))
+
+
+def outcomes(suite: SuiteResult) -> dict[str, Outcome]:
+    return {r.case.id: r.outcome for r in suite.results}
+
+
+def not_passed(suite: SuiteResult) -> dict[str, str]:
+    return {r.case.id: r.message for r in suite.results if r.outcome is not Outcome.PASSED}
+
+
+def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
+    suite = run("sim://1x1")
+    assert suite.virtual_time
+    assert suite.shape == (1, 1)
+    got = outcomes(suite)
+    assert {k for k, v in got.items() if v is Outcome.SKIPPED} == MULTI_TILE
+    assert all(v is Outcome.PASSED for k, v in got.items() if k not in MULTI_TILE), not_passed(
+        suite
+    )
+
+
+def test_healthy_4x4_passes_every_case() -> None:
+    suite = run("sim://4x4")
+    assert suite.shape == (4, 4)
+    assert len(suite.results) == 23
+    assert not not_passed(suite)
+    # The whole run fits the budget in simulated seconds (issue: ~60 s).
+    assert suite.duration_s < 60.0
+
+
+def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
+    # (2, 2) is the farthest tile from the root (0, 0): set_pose drives it in the array
+    # frame through its yaw; link_cut and enumeration work in physical ports.
+    yaws = {(1, 1): 1, (2, 2): 3, (0, 1): 2}
+    options = SuiteOptions("sim://3x3", link_options={"yaws": yaws})
+    cases = select_cases(["enumeration.*", "motion.set_pose", "forwarding.*", "stage_commit.*"])
+    suite = run_suite_sync(options, cases)
+    assert len(suite.results) == 6
+    assert not not_passed(suite)
+
+
+@pytest.mark.parametrize(
+    ("url", "fault", "expected"),
+    [
+        ("sim://1x1", "accept_bad_crc", {"framing.bad_crc"}),
+        ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
+        ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
+        # On a grid with cycles this variant floods unicast frames back and forth up to
+        # the hop limit, which the virtual array cannot simulate quickly; a line shows it.
+        ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),
+    ],
+)
+def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected: set[str]) -> None:
+    suite = run(url, AgentFaults(**{fault: True}))
+    failed = {k for k, v in outcomes(suite).items() if v is Outcome.FAILED}
+    assert failed == expected, not_passed(suite)
+    errors = {k for k, v in outcomes(suite).items() if v is Outcome.ERROR}
+    assert not errors, not_passed(suite)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("fault", "expected"),
+    [
+        ("accept_bad_crc", {"framing.bad_crc"}),
+        ("execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
+        ("never_latch_heartbeat", {"states.heartbeat_loss"}),
+    ],
+)
+def test_each_faulty_agent_fails_its_case_on_4x4(fault: str, expected: set[str]) -> None:
+    suite = run("sim://4x4", AgentFaults(**{fault: True}))
+    failed = {k for k, v in outcomes(suite).items() if v is not Outcome.PASSED}
+    assert failed == expected, not_passed(suite)
+
+
+def test_unopenable_endpoint_errors_every_case_with_the_reason() -> None:
+    suite = run_suite_sync(SuiteOptions("/dev/tilenet-no-such-port"))
+    assert suite.results
+    assert all(r.outcome is Outcome.ERROR for r in suite.results)
+    assert "cannot open /dev/tilenet-no-such-port" in suite.results[0].message
+    assert not suite.ok

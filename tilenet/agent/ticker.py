@@ -1,0 +1,138 @@
+"""One task that drives the setpoint ticks of many agents (a simulator optimisation).
+
+On hardware every tile runs its own fixed-rate loop. In one process, hundreds
+of agents each sleeping to their own deadline cost one timer, one future and
+one task wake-up per tile per tick — the largest part of a virtual array's
+per-tile cost. A :class:`SharedTicker` keeps the same semantics (absolute
+deadlines ``t0 + k·period`` on the loop clock, no drift) but wakes once per
+period and calls every attached agent's tick in attachment order, so a tick
+of a 32×32 array is one wake-up and 1024 plain calls.
+
+An agent attaches only while its setpoint period equals the ticker's; when a
+SetConfig changes its rate it detaches and runs its own loop (see
+:meth:`tilenet.agent.TileAgent.run`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+
+import structlog
+
+__all__ = ["SharedTicker"]
+
+_log = structlog.get_logger("tilenet.agent")
+
+TickFn = Callable[[float], None]
+
+
+class SharedTicker:
+    """Calls attached tick functions every ``period`` s of loop time."""
+
+    def __init__(self, period: float) -> None:
+        if not period > 0:
+            raise ValueError(f"ticker period must be > 0 s, got {period}")
+        self.period = period
+        self._ticks: dict[int, TickFn] = {}
+        #: Times a tick ran more than one period late and the schedule was re-anchored.
+        self.overruns = 0
+        #: Ticks whose function raised (logged; the other agents still tick).
+        self.errors = 0
+
+    def attach(self, key: int, tick: TickFn) -> None:
+        self._ticks[key] = tick
+
+    def detach(self, key: int) -> None:
+        self._ticks.pop(key, None)
+
+    def __len__(self) -> int:
+        return len(self._ticks)
+
+    async def run(self) -> None:
+        """Tick until cancelled."""
+        loop = asyncio.get_running_loop()
+        period = self.period
+        t0 = loop.time()
+        k = 0
+        while True:
+            k += 1
+            delay = t0 + k * period - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            elif delay < -period:
+                self.overruns += 1
+                t0, k = loop.time(), 0
+            now = loop.time()
+            for tick in list(self._ticks.values()):
+                try:
+                    tick(now)
+                except Exception as exc:  # one tile's bug must not stop the others
+                    self.errors += 1
+                    _log.error("tick_failed", error=repr(exc))
+
+
+class DeadlineTimer:
+    """One agent's own fixed-rate clock: ``tick(now)`` every ``period`` s via ``call_at``.
+
+    The deadlines are absolute, ``t0 + k·period`` on the loop clock, so the rate
+    never drifts; a tick more than one period late re-anchors the schedule and
+    skips the backlog (counted in ``overruns``). A timer callback instead of a
+    sleeping task costs one heap entry per tick and no future or task switch;
+    the owner (the agent's :meth:`~tilenet.agent.TileAgent.run`) cancels it in
+    its ``finally``, so it never outlives the agent.
+    """
+
+    def __init__(self, period: float, tick: TickFn) -> None:
+        if not period > 0:
+            raise ValueError(f"timer period must be > 0 s, got {period}")
+        self.period = period
+        self._tick = tick
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._handle: asyncio.TimerHandle | None = None
+        self._t0 = 0.0
+        self._k = 0
+        self.overruns = 0
+        self.errors = 0
+
+    @property
+    def running(self) -> bool:
+        return self._handle is not None
+
+    def start(self) -> None:
+        """Start ticking one period from now (call inside the running loop)."""
+        loop = self._loop = asyncio.get_running_loop()
+        self.cancel()
+        self._t0, self._k = loop.time(), 0
+        self._arm(loop)
+
+    def retime(self, period: float) -> None:
+        """Change the period; the schedule restarts from now."""
+        if not period > 0:
+            raise ValueError(f"timer period must be > 0 s, got {period}")
+        self.period = period
+        if self._handle is not None:
+            self.start()
+
+    def cancel(self) -> None:
+        if self._handle is not None:
+            self._handle.cancel()
+            self._handle = None
+
+    def _arm(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._k += 1
+        self._handle = loop.call_at(self._t0 + self._k * self.period, self._fire)
+
+    def _fire(self) -> None:
+        loop = self._loop
+        assert loop is not None
+        now = loop.time()
+        if now - (self._t0 + self._k * self.period) > self.period:
+            self.overruns += 1
+            self._t0, self._k = now, 0
+        try:
+            self._tick(now)
+        except Exception as exc:  # logged and counted; the next tick still comes
+            self.errors += 1
+            _log.error("tick_failed", t=now, error=repr(exc))
+        self._arm(loop)
