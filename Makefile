@@ -34,5 +34,8 @@ bench: $(STAMP)
 	@mkdir -p $(OUT)/bench
 	for b in bench/*.py; do $(BIN)/python $$b --out $(OUT)/bench || exit 1; done
 
+vectors: $(STAMP)
+	$(BIN)/python -m firmware_proto.vectors.generate --update-doc docs/protocol.md
+
 clean:
 	rm -rf $(VENV) $(OUT) build *.egg-info

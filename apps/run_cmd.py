@@ -26,7 +26,6 @@ import contextlib
 import json
 import logging
 import re
-import secrets
 import signal
 import sys
 from pathlib import Path
@@ -194,12 +193,10 @@ async def _main(
             loop.add_signal_handler(signal.SIGTERM, me.cancel)
     link = await open_link(args.port)
     try:
-        # Start the sequence numbers anywhere: the tiles' duplicate filter remembers
-        # (HOST, seq) pairs for 2 s, so a session that restarts at 1 right after
-        # another program (tilenet discover) would be answered with stale replies.
-        async with HostSession(
-            link, retry=DEFAULT_RETRY, first_seq=secrets.randbelow(0x10000)
-        ) as session:
+        # HostSession starts its seqs at random: the tiles' duplicate filter remembers
+        # (HOST, seq) pairs for 2 s, and another program (tilenet discover) may have
+        # used the low ones just before.
+        async with HostSession(link, retry=DEFAULT_RETRY) as session:
             client = ArrayClient(session, root=root, root_yaw=args.root_yaw, grid=grid)
             return await _with_client(args, client, geometry, controller, tracker, start)
     finally:

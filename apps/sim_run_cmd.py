@@ -77,7 +77,7 @@ def register(sim_sub: Any) -> None:
         choices=("tiles", "material"),
         default=None,
         help="the paper's cyclic tasks: tile to tile round the array, or strip to strip "
-        "through the material (instead of --target)",
+        "through the material, tiles discouraged in the plan (instead of --target)",
     )
     p.add_argument("--cycles", type=int, default=3, metavar="N", help="laps of --cycle (3)")
     p.add_argument("--seed", type=int, default=0, help="seed for bus, tracker and physics (0)")
@@ -149,6 +149,13 @@ def _spec(args: argparse.Namespace) -> Any:
         raise UsageError(str(exc)) from None
     part = RegionPartition(ArrayGeometry(rows=rows, cols=cols))
     task = "point-to-point"
+    if args.cycle == "material" and config.planning.transition.inter_tile_to_tile == 1.0:
+        # A material tour must not detour over the tiles: make entering one
+        # from a strip cost 5× (as bench/manipulation.py does), unless the
+        # config already says how much.
+        transition = config.planning.transition.model_copy(update={"inter_tile_to_tile": 5.0})
+        planning = config.planning.model_copy(update={"transition": transition})
+        config = config.model_copy(update={"planning": planning})
     if args.cycle is not None:
         try:
             targets = cycle_targets(part, args.cycle, args.cycles)

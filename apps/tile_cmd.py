@@ -96,7 +96,7 @@ def register(subparsers: Any) -> None:
     ping.add_argument("--count", type=int, default=1, help="how many pings (default 1)")
     pose = actions.add_parser("pose", help="move to (δ rad, φ rad, r mm), array frame")
     pose.add_argument("delta", type=float, help="δ, rad, from array +x (east) CCW")
-    pose.add_argument("phi", type=float, help="φ, rad, plate tilt")
+    pose.add_argument("phi", type=float, help="φ, rad: polar angle of O_E (plate tilts 2φ)")
     pose.add_argument("r", type=float, help="r, mm")
     pose.add_argument("--saturate", action="store_true", help="lower φ instead of refusing")
     pose.add_argument("--wait", action="store_true", help="wait until the move ends")

@@ -214,7 +214,11 @@ def table(results: list[dict[str, Any]]) -> str:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in results:
         groups.setdefault((r["task"], r["phi_meaning"]), []).append(r)
-    for (task, meaning), rs in sorted(groups.items(), key=lambda kv: (order[kv[0][0]], kv[0][1])):
+
+    def key(kv: tuple[tuple[str, str], Any]) -> tuple[int, int]:
+        return (order[kv[0][0]], MEANINGS.index(kv[0][1]))
+
+    for (task, meaning), rs in sorted(groups.items(), key=key):
         ok = [r for r in rs if r["reached"]]
         med = f"{statistics.median(r['time_s'] for r in ok):.1f}" if ok else "—"
         wall = statistics.median(r["wall_s"] for r in rs)

@@ -5,12 +5,20 @@ field's :meth:`Field.check`, which validates and normalises (floats are rounded
 to IEEE-754 binary32 *at construction*, so ``decode(encode(m)) == m`` holds
 exactly; lists become tuples; ints become their IntEnum). The same checks run on
 decoded bodies, so a peer can never hand the application an out-of-range value.
+
+Speed: besides :meth:`Field.check` (the reference, which also words the error),
+each field gives :meth:`Field.inline`, the same acceptance test as Python source.
+:mod:`firmware_proto.messages` splices those into one straight-line function per
+message type, so the decode hot path pays one call per body rather than one per
+field. The inline test only *accepts*; on anything it does not accept the
+generated code falls back to the ``check`` path, which raises the error.
 """
 
 from __future__ import annotations
 
 import enum
 import struct
+from dataclasses import dataclass
 from typing import Any
 
 from firmware_proto.errors import MessageValueError
@@ -23,6 +31,7 @@ __all__ = [
     "Enum",
     "F32x3",
     "Field",
+    "Inline",
     "Str",
     "UInt",
     "UIntx",
@@ -36,6 +45,26 @@ _F32x3 = struct.Struct("<3f")
 def f32(x: float) -> float:
     """``x`` rounded to the nearest IEEE-754 binary32 value."""
     return float(_F32.unpack(_F32.pack(x))[0])
+
+
+@dataclass(frozen=True, slots=True)
+class Inline:
+    """One field's acceptance test as source, for a generated body builder.
+
+    ``lines`` are statements over the local variable holding the value; each
+    executes the builder's ``reject`` statement (fall back to the checked path)
+    unless the value is accepted. Accepting MUST imply that :meth:`Field.check`
+    accepts the same value and returns ``value``. ``floats`` names locals the
+    builder rounds to binary32 after all tests (one ``struct`` call for every
+    float of the body); ``value`` is the normalised value's expression, read
+    after rounding; ``same`` says it is always the input object itself (so a
+    constructor need not store it again).
+    """
+
+    lines: tuple[str, ...]
+    value: str
+    floats: tuple[str, ...] = ()
+    same: bool = False
 
 
 class Field:
@@ -55,6 +84,17 @@ class Field:
     def wire(self, value: Any) -> Any:
         """The msgpack-ready form of a (normalised) value."""
         return value
+
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        """Source accepting the value in local ``v`` (see :class:`Inline`).
+
+        Constants the source needs are added to the namespace ``ns`` under names
+        prefixed with ``v``. This default calls :meth:`check` (which raises on a
+        bad value, as the fallback would: earlier fields have passed by then).
+        """
+        ns[f"{v}_check"] = self.check
+        ns[f"{v}_owner"] = "?"  # replaced by the builder with the class name
+        return Inline((f"{v} = {v}_check({v}_owner, {v})",), v)
 
     def signature(self) -> str:
         """Canonical text of the field's wire contract (feeds the schema fingerprint)."""
@@ -86,6 +126,10 @@ class F32(Field):
         q: float = _F32.unpack(_F32.pack(value))[0]
         return q
 
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        ns[f"{v}_lo"], ns[f"{v}_hi"] = self.lo, self.hi
+        return Inline((_float_test(v, reject),), v, floats=(v,))
+
     def signature(self) -> str:
         return f"{self.name}:f32[{self.lo!r},{self.hi!r}]"
 
@@ -113,6 +157,19 @@ class F32x3(F32):
                 raise MessageValueError(owner, self.name, f"3 floats in {lo!r}..{hi!r}", value)
         return (a, b, c)
 
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        ns[f"{v}_lo"], ns[f"{v}_hi"] = self.lo, self.hi
+        parts = (f"{v}_0", f"{v}_1", f"{v}_2")
+        return Inline(
+            (
+                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != 3: {reject}",
+                f"{', '.join(parts)} = {v}",
+                *(_float_test(p, reject, bounds=v) for p in parts),
+            ),
+            f"({', '.join(parts)})",
+            floats=parts,
+        )
+
     def signature(self) -> str:
         return f"{self.name}:f32x3[{self.lo!r},{self.hi!r}]"
 
@@ -131,6 +188,12 @@ class UInt(Field):
         if type(value) is not int or not (self.lo <= value <= self.hi):
             raise MessageValueError(owner, self.name, f"an int in {self.lo}..{self.hi}", value)
         return value
+
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        ns[f"{v}_lo"], ns[f"{v}_hi"] = self.lo, self.hi
+        return Inline(
+            (f"if type({v}) is not int or not {v}_lo <= {v} <= {v}_hi: {reject}",), v, same=True
+        )
 
     def signature(self) -> str:
         return f"{self.name}:uint[{self.lo},{self.hi}]"
@@ -158,6 +221,18 @@ class UIntx(UInt):
                 raise MessageValueError(owner, self.name, f"{self.count} ints in {lo}..{hi}", value)
         return tuple(value)
 
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        ns[f"{v}_lo"], ns[f"{v}_hi"] = self.lo, self.hi
+        return Inline(
+            (
+                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != {self.count}:"
+                f" {reject}",
+                f"for {v}_x in {v}:",
+                f"    if type({v}_x) is not int or not {v}_lo <= {v}_x <= {v}_hi: {reject}",
+            ),
+            f"tuple({v})",
+        )
+
     def signature(self) -> str:
         return f"{self.name}:uint{self.count}[{self.lo},{self.hi}]"
 
@@ -174,6 +249,9 @@ class Bool(Field):
         if type(value) is not bool:
             raise MessageValueError(owner, self.name, "a bool", value)
         return value
+
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        return Inline((f"if type({v}) is not bool: {reject}",), v, same=True)
 
     def range_text(self) -> str:
         return "false/true"
@@ -195,6 +273,17 @@ class Boolx(Field):
         if any(type(v) is not bool for v in value):
             raise MessageValueError(owner, self.name, f"{self.count} bools", value)
         return tuple(value)
+
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        return Inline(
+            (
+                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != {self.count}:"
+                f" {reject}",
+                f"for {v}_x in {v}:",
+                f"    if type({v}_x) is not bool: {reject}",
+            ),
+            f"tuple({v})",
+        )
 
     def signature(self) -> str:
         return f"{self.name}:bool{self.count}"
@@ -235,6 +324,19 @@ class Enum(Field):
     def wire(self, value: Any) -> int:
         return int(value)
 
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        # A dict of the allowed members replaces EnumType.__call__, the slow part of
+        # check(); an IntEnum member hashes and compares as its int, so both look up.
+        ns[f"{v}_members"] = {int(m): m for m in self.members}
+        ns[f"{v}_cls"] = self.enum_cls
+        return Inline(
+            (
+                f"{v} = {v}_members.get({v}) if type({v}) is int or type({v}) is {v}_cls else None",
+                f"if {v} is None: {reject}",
+            ),
+            v,
+        )
+
     def signature(self) -> str:
         members = ",".join(f"{m.name}={int(m)}" for m in self.members)
         return f"{self.name}:enum[{members}]"
@@ -256,6 +358,11 @@ class Bytes(Field):
         if type(value) is not bytes or len(value) > self.max_len:
             raise MessageValueError(owner, self.name, f"bytes of length ≤ {self.max_len}", value)
         return value
+
+    def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
+        return Inline(
+            (f"if type({v}) is not bytes or len({v}) > {self.max_len}: {reject}",), v, same=True
+        )
 
     def signature(self) -> str:
         return f"{self.name}:bytes[{self.max_len}]"
@@ -287,3 +394,12 @@ class Str(Field):
 
     def range_text(self) -> str:
         return f"≤ {self.max_len} UTF-8 bytes"
+
+
+def _float_test(v: str, reject: str, bounds: str | None = None) -> str:
+    # Same test as F32.check: float or int (bool is neither), lo ≤ x ≤ hi (False for NaN).
+    b = bounds or v
+    return (
+        f"if (type({v}) is not float and type({v}) is not int) or not {b}_lo <= {v} <= {b}_hi:"
+        f" {reject}"
+    )

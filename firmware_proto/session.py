@@ -22,6 +22,13 @@ USB cable is plugged into:
   A second reply to an already answered request is not queued: it is counted in
   :attr:`SessionStats.duplicate_replies` (a conformance signal: something executed
   or forwarded a frame twice).
+* Sequence numbers start at a random value per session (``first_seq`` fixes
+  it for deterministic tests): tiles de-duplicate by (source, seq) for 2 s and
+  answer a repeat from their cache without executing it, so a program started
+  right after another must not reuse its seqs. A reply from the destination
+  that carries our seq but answers another request (a cached Ack of another
+  type, a Pong with another nonce) is counted in
+  :attr:`SessionStats.stale_replies` and the request is resent under a fresh seq.
 * Decoder errors are counted by kind in :attr:`HostSession.decoder` and the last
   few kept in :attr:`HostSession.protocol_errors`; they never end the session.
 
@@ -46,6 +53,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import secrets
 from collections import OrderedDict, deque
 from collections.abc import AsyncIterator, Iterator
 from dataclasses import dataclass
@@ -97,6 +105,8 @@ _FORWARDER_CODES = frozenset({NackCode.NO_ROUTE, NackCode.HOP_LIMIT})
 _WORST_REPLY_BYTES = 120
 #: How many answered requests are remembered to recognise duplicate replies.
 _COMPLETED_MEMORY = 1024
+#: How many times one exchange moves to a fresh seq after stale replies.
+_MAX_REKEYS = 3
 
 
 # --------------------------------------------------------------------------- errors
@@ -205,24 +215,56 @@ class SessionStats:
     echoes: int = 0
     unsolicited: int = 0
     unsolicited_dropped: int = 0
+    #: Replies from the destination with our seq that answer another request: the
+    #: tile's duplicate cache answering a seq an earlier session used (see HostSession).
+    stale_replies: int = 0
+    #: Requests resent under a fresh seq after a stale reply.
+    rekeyed: int = 0
+
+
+class _StaleReply(Exception):
+    """Internal: the destination answered our seq only with replies to another request."""
+
+    def __init__(self, request: m.Message) -> None:
+        self.request = request
+        super().__init__(f"only stale replies to seq {request.seq}")
 
 
 @dataclass(slots=True)
 class _Pending:
-    """A request awaiting its reply: what the reply must match."""
+    """A request awaiting its reply: what the reply must match.
+
+    ``body`` is the request's body when known (None for hand-built frames); it
+    lets a Pong be matched by nonce. ``stale`` is set when the destination sent
+    a reply with our seq that answers something else (:meth:`is_stale`).
+    """
 
     dst: int
     request_type: int
     future: asyncio.Future[m.Message]
+    body: m.Body | None = None
+    stale: bool = False
 
     def accepts(self, reply: m.Message) -> bool:
         body = reply.body
         if not _answers(reply, self.request_type):
             return False
+        request = self.body
+        if isinstance(request, m.Ping) and isinstance(body, m.Pong) and body.nonce != request.nonce:
+            return False
         if self.dst == LOCAL or reply.src == self.dst:
             return True
         # A forwarder on the way may refuse a frame it cannot pass on.
         return isinstance(body, m.Nack) and body.code in _FORWARDER_CODES
+
+    def is_stale(self, reply: m.Message) -> bool:
+        """``reply`` comes from our destination with our seq but answers something else.
+
+        That is a tile answering from its duplicate cache: an earlier request
+        (an earlier session's, usually) used the same (HOST, seq) within the
+        tile's de-duplication window, so this request was never executed.
+        """
+        return (self.dst == LOCAL or reply.src == self.dst) and not self.accepts(reply)
 
 
 @dataclass(slots=True)
@@ -244,6 +286,13 @@ class HostSession:
     the address of the tile the USB cable is attached to, once known; it only
     sharpens the first reply timeout. ``hop_limit`` goes in every request header.
     The session does not own the link: close it yourself (or use :func:`open_session`).
+
+    ``first_seq`` is the sequence number the session counts up from (its first
+    request carries ``first_seq + 1``). The default, None, draws it at random
+    (:mod:`secrets`): a tile remembers (HOST, seq) for DEDUP_WINDOW_S (2 s) and
+    answers a repeat with the *cached* reply without executing it, so two host
+    programs run back to back that both started at the same seq would get the
+    first one's replies. Pass an int only where determinism matters (tests).
     """
 
     def __init__(
@@ -254,7 +303,7 @@ class HostSession:
         retry: RetryPolicy | None = None,
         hop_limit: int = DEFAULT_HOP_LIMIT,
         unsolicited_capacity: int = 1024,
-        first_seq: int = 0,
+        first_seq: int | None = None,
     ) -> None:
         if unsolicited_capacity < 1:
             raise ValueError(f"unsolicited_capacity must be ≥ 1, got {unsolicited_capacity}")
@@ -270,7 +319,7 @@ class HostSession:
         self.protocol_errors: deque[ProtocolError] = deque(maxlen=64)
         #: Frames that answered no pending request, oldest first.
         self.unsolicited: asyncio.Queue[m.Message] = asyncio.Queue(unsolicited_capacity)
-        self._seq = first_seq & 0xFFFF
+        self._seq = (secrets.randbelow(0x10000) if first_seq is None else first_seq) & 0xFFFF
         self._pending: dict[int, _Pending] = {}
         self._answered: OrderedDict[tuple[int, int], _Answered] = OrderedDict()
         self._captures: list[list[m.Message]] = []
@@ -392,6 +441,13 @@ class HostSession:
         Retransmits per :attr:`retry` when ``retransmit``; otherwise waits one
         attempt's timeout. Raises :class:`ReplyTimeout`, :class:`SessionClosed`.
         ``message.seq`` must not be in flight already.
+
+        If an attempt times out and meanwhile the destination answered with a
+        reply to a *different* request (its duplicate cache holds this seq from
+        an earlier session, so it did not execute ours, and a retransmission
+        would fetch the same cached reply), the request is sent again under a
+        fresh seq (at most three times; counted in :attr:`SessionStats.rekeyed`). The reply is then
+        remembered under the original seq too, so :meth:`replies_to` finds it.
         """
         if message.dst == BROADCAST:
             raise ValueError("broadcasts are never answered: use send() or broadcast()")
@@ -399,11 +455,32 @@ class HostSession:
         if message.seq in self._pending:
             raise SessionError(f"seq {message.seq} already has a request in flight")
         loop = asyncio.get_running_loop()
-        future: asyncio.Future[m.Message] = loop.create_future()
-        self._pending[message.seq] = _Pending(message.dst, message.type, future)
         timeouts = self.retry.timeouts(self.first_timeout_s(message))
         if not retransmit:
             timeouts = timeouts[:1]
+        started = loop.time()
+        original = message
+        attempts = 0
+        for _ in range(_MAX_REKEYS + 1):
+            try:
+                reply = await self._attempts(message, timeouts)
+            except _StaleReply:
+                attempts += 1
+                self.stats.rekeyed += 1
+                message = _with_seq(message, self.next_seq())
+                continue
+            if message is not original:
+                self._alias(original, reply)
+            return reply
+        raise ReplyTimeout(original, attempts, loop.time() - started)
+
+    async def _attempts(self, message: m.Message, timeouts: tuple[float, ...]) -> m.Message:
+        """Send ``message`` on the retry schedule; its reply. Raises
+        :class:`ReplyTimeout` and (internal) :class:`_StaleReply`."""
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future[m.Message] = loop.create_future()
+        pending = _Pending(message.dst, message.type, future, body=message.body)
+        self._pending[message.seq] = pending
         started = loop.time()
         frame = encode(message)
         attempts = 0
@@ -419,11 +496,19 @@ class HostSession:
                 with contextlib.suppress(TimeoutError):
                     async with asyncio.timeout(wait_s):
                         return await asyncio.shield(future)
+                if pending.stale:
+                    # Retransmitting this seq would only fetch the cached reply again.
+                    raise _StaleReply(message)
             raise ReplyTimeout(message, attempts, loop.time() - started)
         finally:
             self._pending.pop(message.seq, None)
             if not future.done():
                 future.cancel()
+
+    def _alias(self, original: m.Message, reply: m.Message) -> None:
+        entry = self._answered.get((reply.src, reply.seq))
+        if entry is not None:
+            self._answered[(original.dst, original.seq)] = entry
 
     async def exchange_frame(
         self, frame: bytes, *, seq: int, dst: int, request_type: int, wait_s: float
@@ -557,11 +642,15 @@ class HostSession:
             return
         if message.flags & Flags.RESPONSE:
             pending = self._pending.get(message.seq)
-            if pending is not None and not pending.future.done() and pending.accepts(message):
-                pending.future.set_result(message)
-                stats.replies += 1
-                self._remember(message, pending)
-                return
+            if pending is not None and not pending.future.done():
+                if pending.accepts(message):
+                    pending.future.set_result(message)
+                    stats.replies += 1
+                    self._remember(message, pending)
+                    return
+                if pending.is_stale(message) and (message.src, message.seq) not in self._answered:
+                    stats.stale_replies += 1
+                    pending.stale = True
             answered = self._answered.get((message.src, message.seq))
             if answered is not None and _answers(message, answered.request_type):
                 answered.count += 1
@@ -593,6 +682,19 @@ def _answers(reply: m.Message, request_type: int) -> bool:
     return isinstance(body, REPLY_TYPES.get(request_type, ()))
 
 
+def _with_seq(message: m.Message, seq: int) -> m.Message:
+    """``message`` under another seq, as a first transmission (RETRANSMIT cleared)."""
+    return m.Message(
+        message.body,
+        seq=seq,
+        src=message.src,
+        dst=message.dst,
+        flags=message.flags & ~Flags.RETRANSMIT,
+        hops=message.hops,
+        hop_limit=message.hop_limit,
+    )
+
+
 def _with_flags(message: m.Message, flags: Flags) -> m.Message:
     return m.Message(
         message.body,
@@ -619,12 +721,14 @@ def expect_body(request: m.Message, reply: m.Message, expect: type[B]) -> B:
 async def open_session(url: str, **options: Any) -> AsyncIterator[HostSession]:
     """Open the Link at ``url`` (:func:`firmware_proto.link.open_link`) and a session on it.
 
-    ``options`` go to the link factory, except ``retry``, ``hop_limit`` and
-    ``address`` which go to :class:`HostSession`. The link is closed on exit.
+    ``options`` go to the link factory, except ``retry``, ``hop_limit``,
+    ``address`` and ``first_seq`` which go to :class:`HostSession`. The link is closed on exit.
     """
     from firmware_proto.link.registry import open_link
 
-    session_options = {k: options.pop(k) for k in ("retry", "hop_limit", "address") if k in options}
+    session_options = {
+        k: options.pop(k) for k in ("retry", "hop_limit", "address", "first_seq") if k in options
+    }
     link = await open_link(url, **options)
     try:
         async with HostSession(link, **session_options) as session:

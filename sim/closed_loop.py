@@ -73,6 +73,7 @@ __all__ = [
     "SurfaceLoop",
     "cycle_targets",
     "run_closed_loop",
+    "run_virtual_fast",
     "simulate",
 ]
 
@@ -455,11 +456,14 @@ async def run_closed_loop(
     *,
     on_progress: Callable[[Progress], Awaitable[None]] | None = None,
     va_config: VirtualArrayConfig | None = None,
+    physics: SurfacePhysics | None = None,
 ) -> SimRunResult:
     """Run ``spec`` on the running loop (virtual or real time); see the module docstring.
 
     ``on_progress`` is awaited after every control tick. ``va_config`` replaces the
     virtual array's config (its geometry and seed are taken from ``spec``).
+    ``physics`` replaces the backend ``spec.physics`` names (it must be for the
+    same array, at neutral poses, with no object yet).
     Raises :class:`ClosedLoopError` for a bad spec and
     :class:`~sim.physics.PlacementError` for a start point with no surface.
     """
@@ -470,7 +474,8 @@ async def run_closed_loop(
     wall0 = time.perf_counter()  # wall time is reported, never used to drive the run
     base = va_config or VirtualArrayConfig()
     va = VirtualArray(spec.rows, spec.cols, replace(base, array=geom, seed=spec.seed))
-    physics = _build_physics(spec, geom)
+    if physics is None:
+        physics = _build_physics(spec, geom)
     physics.place_object(spec.object, *spec.start, spec=spec.object_params)
     surface = SurfaceLoop(
         physics,
@@ -651,9 +656,10 @@ def run_virtual_fast(main: Callable[[], Coroutine[Any, Any, T]], *, noop_cycles:
     looptime spins ``noop_cycles`` empty loop iterations (default 42) before it
     moves the clock to the next timer. With four agents ticking at 250 Hz, the
     bus, the physics and the coordinator there are ~10⁴ timer wake-ups per
-    simulated second, so those empty spins were ~90 % of the run's CPU. The
-    closed loop has no real I/O (the bus is in-process), so when no handle is
-    ready nothing can become ready except a timer, and one spin suffices.
+    simulated second; one spin instead of 42 cut a 15 s cube run from 4.6 to
+    3.3 s of CPU with a bit-identical outcome. The closed loop has no real I/O
+    (the bus is in-process), so when no handle is ready nothing can become
+    ready except a timer, and one spin suffices.
     """
     loop = looptime.new_event_loop(start=0.0, noop_cycles=noop_cycles)
     try:

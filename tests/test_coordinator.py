@@ -397,3 +397,112 @@ async def test_run_twice_for_two_legs() -> None:
     assert second.reached
     assert second.path[-1] == RegionId.tile(0, 0)
     assert second.dead_tiles == ()
+
+
+# ---------------------------------------------------------------- links dying mid-run
+
+W_STRIP = (-130.5, 0.0)  # INTER_TILE((0,0),(1,0))
+E_STRIP = (130.5, 0.0)  # INTER_TILE((0,1),(1,1))
+CENTRE = (0.0, 0.0)
+NORTH_STRIP = RegionId.inter_tile((0, 0), (0, 1))
+
+
+def _cut_once(a: tuple[int, int], b: tuple[int, int], at: float, log: list[float]) -> Any:
+    async def on_tick(res: StepResult, va: VirtualArray, coord: Coordinator) -> None:
+        if not log and res.state.time >= at:
+            log.append(res.state.time)
+            va.cut(a, b)
+
+    return on_tick
+
+
+async def test_link_cut_mid_run_is_noticed_and_planned_around() -> None:
+    # The object waits on TILE(0,0) while the north strip's link is cut, then follows
+    # the detour the coordinator plans (west strip, centre, east strip) to TILE(0,1).
+    cut_at: list[float] = []
+    segments: list[Seg] = [
+        (0.0, 6.0, T00),
+        (6.0, 7.5, W_STRIP),
+        (7.5, 9.0, CENTRE),
+        (9.0, 10.5, E_STRIP),
+        (10.5, 18.0, T01),
+    ]
+    outcome, lines, modes = await run_once(
+        segments, T01, on_tick=_cut_once((0, 0), (0, 1), 1.3, cut_at), max_time_s=20.0
+    )
+    assert cut_at
+    dead = [ln for ln in lines if ln.get("event") == "link_dead"]
+    assert [ln["tiles"] for ln in dead] == [[[0, 0], [0, 1]]]
+    noticed = dead[0]["t"]
+    assert cut_at[0] < noticed < cut_at[0] + 4.0  # within a link poll of the tiles' timeout
+    # Replanned at once, before the object moved: the new path avoids the cut strip.
+    replans = [
+        ln
+        for ln in lines
+        if ln.get("event") == "region_entered" and ln["reason"] == "weights changed"
+    ]
+    assert replans
+    assert replans[0]["t"] < 6.0
+    assert str(NORTH_STRIP) not in replans[0]["path"]
+    assert replans[0]["path"][0] == "TILE(0,0)"
+    assert replans[0]["path"][-1] == "TILE(0,1)"
+    assert outcome.reached
+    assert NORTH_STRIP not in outcome.path
+    assert outcome.path[-1] == RegionId.tile(0, 1)
+    assert outcome.dead_tiles == ()  # every tile still reached (routing detours)
+    assert modes == dict.fromkeys(ALL, TileMode.SAFE_HOLD)
+
+
+async def test_link_cut_mid_run_to_a_strip_target_stops_with_no_path() -> None:
+    # The target is the strip whose link is cut: nothing else leads there.
+    cut_at: list[float] = []
+    outcome, lines, modes = await run_once(
+        [(0.0, 20.0, T00)], STRIP, on_tick=_cut_once((0, 0), (0, 1), 1.3, cut_at)
+    )
+    assert cut_at
+    assert outcome.phase is Phase.NO_PATH
+    assert not outcome.reached
+    assert "target region is blocked" in outcome.reason
+    assert outcome.time_s < 8.0  # stopped as soon as the cut was noticed, not at the limit
+    assert any(ln.get("event") == "link_dead" for ln in lines)
+    assert outcome.dead_tiles == ()
+    assert modes == dict.fromkeys(ALL, TileMode.SAFE_HOLD)
+
+
+async def test_restored_link_is_unblocked() -> None:
+    blocked: list[frozenset[RegionId]] = []
+
+    async def on_tick(res: StepResult, va: VirtualArray, coord: Coordinator) -> None:
+        t = res.state.time
+        if 1.3 <= t < 1.32:
+            va.cut((0, 0), (0, 1))
+        if 5.0 <= t < 5.02:
+            va.restore((0, 0), (0, 1))
+        blocked.append(frozenset(coord.controller.planner.blocked))
+
+    outcome, lines, _ = await run_once([(0.0, 20.0, T00)], T01, on_tick=on_tick, max_time_s=9.0)
+    events = [ln["event"] for ln in lines if ln.get("event") in ("link_dead", "link_alive")]
+    assert events == ["link_dead", "link_alive"]
+    assert any(NORTH_STRIP in b for b in blocked)
+    assert NORTH_STRIP not in blocked[-1]
+    assert "time limit" in outcome.reason
+
+
+async def test_link_polls_can_be_switched_off() -> None:
+    # With link_poll_s=None the coordinator judges links at discovery only (the old
+    # behaviour): the cut goes unnoticed and the plan keeps the strip.
+    geom = ArrayGeometry(rows=2, cols=2)
+    async with VirtualArray(2, 2) as va, HostSession(va.host, retry=DEFAULT_RETRY) as session:
+        client = ArrayClient(session, grid=(2, 2))
+        async with ReplayTracker(track([(0.0, 20.0, T00)]), speed=1.0) as tracker:
+            ctl = Controller(RegionPartition(geom), T01)
+            log: list[float] = []
+            hook = _cut_once((0, 0), (0, 1), 1.3, log)
+            coord = Coordinator(
+                client, tracker, ctl, geom, link_poll_s=None, on_tick=lambda r: hook(r, va, coord)
+            )
+            await coord.run(max_time_s=5.0)
+    assert log
+    assert coord.dead_links == set()
+    with pytest.raises(ValueError, match="link_poll_s"):
+        Coordinator(client, tracker, ctl, geom, link_poll_s=0.0)

@@ -13,7 +13,10 @@ handed an entered :class:`~tilenet.tracking.ObjectTracker`, an
 2. *Run*, under one ``TaskGroup``: a heartbeat task broadcasts Heartbeat every
    ``runtime.heartbeat_s`` (the tiles' watchdog holds them if it stops), a poll
    task reads every tile's StateReport every ``runtime.poll_s`` (liveness, motor
-   angles for the recording), and the control loop ticks every ``runtime.tick_s``:
+   angles for the recording), a link task reads every live tile's NeighbourReport
+   every ``link_poll_s`` (stretched so the polls stay within 5 % of the root
+   link; :mod:`tilenet.coordinator.links`), and the control loop ticks every
+   ``runtime.tick_s``:
 
    * read the tracker's newest sample and state, step the controller;
    * find the tiles whose command changed since it was last *applied* (a tile
@@ -29,7 +32,11 @@ handed an entered :class:`~tilenet.tracking.ObjectTracker`, an
    latched fault, is declared dead: the controller plans around it and it is
    sent nothing but state polls. One that answers a poll again (a routing
    detour healed) is revived and planned with again; tiles absent at discovery
-   stay dead. A link reported down at discovery blocks its strip.
+   stay dead. A link reported down at discovery, or by either of its tiles
+   during the run, blocks the INTER_TILE strip between them (the two tiles no
+   longer exchange poses, so the strip cannot be driven as designed) and the
+   controller replans (or goes to NO_PATH when nothing else leads to the
+   target); a link both ends report up again unblocks it.
 3. *Exit*, in ``finally`` whatever happened (target reached, error,
    cancellation): every tile is put in safe hold (broadcast Hold, then Hold to
    each live tile), heartbeats stop.
@@ -61,6 +68,7 @@ from tilenet.control.commands import CommandKind, CommandSet
 from tilenet.control.config import ControllerConfig
 from tilenet.control.material_policy import MaterialDecision, apply_material_policy
 from tilenet.control.state_machine import Controller, Phase, StepResult
+from tilenet.coordinator.links import GridLink, link_key, link_poll_period_s, link_verdicts
 from tilenet.coordinator.recording import Recorder
 from tilenet.geometry import ArrayGeometry
 from tilenet.host import ArrayClient, ArrayTopology
@@ -135,7 +143,9 @@ class Coordinator:
     partition); mounting yaws and the strain margin are refreshed from the
     array at setup. ``recorder`` (optional) receives the run as JSON lines.
     ``on_tick`` (optional) is awaited after every tick with the step result
-    (the simulator hooks its progress display there).
+    (the simulator hooks its progress display there). ``link_poll_s`` is the
+    shortest period (loop s) between link polls during a run (None: links are
+    judged at discovery only).
     """
 
     def __init__(
@@ -147,7 +157,10 @@ class Coordinator:
         *,
         recorder: Recorder | None = None,
         on_tick: Callable[[StepResult], Awaitable[None]] | None = None,
+        link_poll_s: float | None = 1.0,
     ) -> None:
+        if link_poll_s is not None and not link_poll_s > 0:
+            raise ValueError(f"link_poll_s must be > 0 s or None, got {link_poll_s}")
         if (geometry.rows, geometry.cols) != controller.shape:
             raise ValueError(
                 f"geometry is {geometry.rows}×{geometry.cols} but the controller's array is "
@@ -170,7 +183,8 @@ class Coordinator:
         self._targets = np.full((*self.shape, 3), np.nan)
         self._vibration = (0.0, 0.0)
         self.dead: set[TileIndex] = set()
-        self.dead_links: set[tuple[TileIndex, TileIndex]] = set()
+        self.dead_links: set[GridLink] = set()
+        self.link_poll_s = link_poll_s
         self._failures: dict[TileIndex, int] = {}
         #: Tiles absent at discovery: not polled (they have no address on the array).
         self._never_seen: set[TileIndex] = set()
@@ -221,12 +235,12 @@ class Coordinator:
             self._declare_dead(t, "did not answer discovery")
         for rc, rec in topo.down:
             if rec.neighbour is not None:
-                link = (min(rc, rec.neighbour), max(rc, rec.neighbour))
+                link = link_key(rc, rec.neighbour)
             else:
                 nb = _step(rc, rec.direction)
                 if not (0 <= nb[0] < rows and 0 <= nb[1] < cols):
                     continue
-                link = (min(rc, nb), max(rc, nb))
+                link = link_key(rc, nb)
             if link not in self.dead_links:
                 self.dead_links.add(link)
                 self._faults_changed = True
@@ -281,11 +295,18 @@ class Coordinator:
                     self.client.heartbeat_loop(self.config.runtime.heartbeat_s), name="heartbeats"
                 )
                 poll = tg.create_task(self._poll_loop(), name="tile poll")
+                links = (
+                    tg.create_task(self._link_loop(), name="link poll")
+                    if self.link_poll_s is not None
+                    else None
+                )
                 try:
                     result, timed_out = await self._control_loop(t0, max_time_s, stop_when_done)
                 finally:
                     beat.cancel()
                     poll.cancel()
+                    if links is not None:
+                        links.cancel()
         finally:
             await self.safe_hold()
         end = loop.time()
@@ -721,6 +742,67 @@ class Coordinator:
         except TimeoutError:
             _log.warning("poll_deadline", t=now)
         return got
+
+    def link_period_s(self) -> float:
+        """Seconds between link polls: ``link_poll_s``, stretched to the link budget."""
+        floor = self.link_poll_s if self.link_poll_s is not None else 1.0
+        n = len([t for t in self.tiles if t not in self._never_seen])
+        return link_poll_period_s(n, floor_s=floor, baud=self.client.session.baud)
+
+    async def _link_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            await asyncio.sleep(self.link_period_s())
+            await self.poll_links(loop.time())
+
+    async def poll_links(self, now: float) -> dict[GridLink, bool]:
+        """Read every live tile's NeighbourReport once and update :attr:`dead_links`.
+
+        A link either reporting end says is down is added (logged ``link_dead``,
+        its strip blocked at the next tick); a dead link every reporting end says
+        is up again is removed (``link_alive``). Silent tiles count as missed
+        requests (:attr:`runtime.dead_after <tilenet.control.RuntimeConfig>`).
+        Returns the verdicts (True = usable) of the links reported.
+        """
+        reports: dict[TileIndex, m.NeighbourReport] = {}
+
+        async def one(t: TileIndex) -> None:
+            try:
+                reports[t] = await self.client.neighbours(t)
+            except ReplyTimeout:
+                if t not in self.dead:
+                    self._missed(t)
+            except Nacked as exc:
+                _log.warning("neighbours_refused", tile=list(t), code=exc.code.name)
+
+        try:
+            async with asyncio.timeout(max(self.config.runtime.poll_s, 0.5)):
+                async with asyncio.TaskGroup() as tg:
+                    for t in self.live_tiles:
+                        if t not in self._never_seen:
+                            tg.create_task(one(t))
+        except TimeoutError:
+            _log.warning("link_poll_deadline", t=now)
+        verdicts = link_verdicts(reports, self.shape)
+        for link, usable in sorted(verdicts.items()):
+            if not usable and link not in self.dead_links:
+                self.dead_links.add(link)
+                self._faults_changed = True
+                by = [list(t) for t in link if t in reports]
+                _log.error("link_dead", t=now, tiles=[list(link[0]), list(link[1])], reported_by=by)
+                if self.recorder is not None:
+                    self.recorder.write(
+                        "event", now, event="link_dead", tiles=[list(link[0]), list(link[1])]
+                    )
+            elif usable and link in self.dead_links and all(t in reports for t in link):
+                self.dead_links.discard(link)
+                self._faults_changed = True
+                _log.warning("link_alive", t=now, tiles=[list(link[0]), list(link[1])])
+                if self.recorder is not None:
+                    self.recorder.write(
+                        "event", now, event="link_alive", tiles=[list(link[0]), list(link[1])]
+                    )
+        return verdicts
 
     # ------------------------------------------------------------------ exit
 

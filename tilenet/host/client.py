@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import secrets
 from collections.abc import AsyncIterator, Iterable, Mapping
 from typing import Any
 
@@ -90,16 +91,22 @@ class ArrayClient:
         root_yaw: int = 0,
         grid: tuple[int, int] | None = None,
         retry: RetryPolicy | None = None,
+        first_seq: int | None = None,
         **link_options: Any,
     ) -> AsyncIterator[ArrayClient]:
         """Open the Link at ``url`` (:func:`firmware_proto.link.open_link`) and a client on it.
 
+        ``first_seq`` goes to :class:`~firmware_proto.session.HostSession`: None (the
+        default) starts at a random seq, so a program run right after another one
+        does not hit the tiles' 2 s duplicate cache with the same (HOST, seq).
         Raises :class:`firmware_proto.link.LinkUnavailable` if the port cannot be opened.
         The link is closed on exit.
         """
         link: Link = await open_link(url, **link_options)
         try:
-            async with HostSession(link, retry=retry or DEFAULT_RETRY) as session:
+            async with HostSession(
+                link, retry=retry or DEFAULT_RETRY, first_seq=first_seq
+            ) as session:
                 yield cls(session, root=root, root_yaw=root_yaw, grid=grid)
         except BaseExceptionGroup as group:
             # The session's TaskGroup (Python 3.11) wraps the caller's own error:
@@ -239,8 +246,14 @@ class ArrayClient:
 
     # ------------------------------------------------------------------ queries
 
-    async def ping(self, tile: Coord, nonce: int = 0) -> tuple[m.Pong, float]:
-        """Ping ``tile``; returns (Pong, round-trip time in loop seconds, retries included)."""
+    async def ping(self, tile: Coord, nonce: int | None = None) -> tuple[m.Pong, float]:
+        """Ping ``tile``; returns (Pong, round-trip time in loop seconds, retries included).
+
+        ``nonce`` (u32) defaults to a random one; the session only accepts a Pong
+        that echoes it.
+        """
+        if nonce is None:
+            nonce = secrets.randbelow(0x1_0000_0000)
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         pong = await self.session.call(m.Ping(nonce), dst=tile_address(*tile), expect=m.Pong)
