@@ -81,7 +81,12 @@ def register(sim_sub: Any) -> None:
     )
     p.add_argument("--cycles", type=int, default=3, metavar="N", help="laps of --cycle (3)")
     p.add_argument("--seed", type=int, default=0, help="seed for bus, tracker and physics (0)")
-    p.add_argument("--physics", choices=("25d",), default="25d", help="physics backend (25d)")
+    p.add_argument(
+        "--physics",
+        choices=("25d", "mujoco"),
+        default="25d",
+        help="physics backend: 25d (numpy, default) or mujoco (the [mujoco] extra)",
+    )
     p.add_argument(
         "--phi-meaning",
         choices=("polar", "plate_tilt"),

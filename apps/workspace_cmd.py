@@ -128,8 +128,12 @@ def _deg(x: float) -> float | None:
 
 def _table(array: ArrayGeometry) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """θ of every canonical pose (requested and saturated), and the material
-    check of each transition's saturated poses."""
-    table = default_pose_table()
+    check of each transition's saturated poses.
+
+    The table is read as the paper wrote it (φ = polar angle of O_E), whatever the
+    shipped file's ``phi_meaning``: that is the reading whose 25° entries lie out
+    of reach, which is what this report is for."""
+    table = default_pose_table().with_phi_meaning("polar")
     tile = array.tile
     entries: list[dict[str, Any]] = []
     material: dict[str, Any] = {}

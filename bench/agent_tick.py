@@ -3,12 +3,15 @@
 Usage: ``python bench/agent_tick.py [--out out/bench] [--sizes 2,4,8,16,32] [--seconds 1.0]``
 
 Runs an idle N×N virtual array (agents exchanging NeighbourPose/LinkState on
-every link, setpoint loops at 250 Hz) under ``looptime`` for ``--seconds`` of
-simulated time and reports wall-clock µs per tile-tick in four variants:
+every link, setpoint loops at 250 Hz) under ``looptime`` (one no-op cycle per
+clock jump, as :func:`sim.virtual_array.run_virtual`) for ``--seconds`` of
+simulated time and reports µs per tile-tick — wall clock and this process's
+CPU time (they differ on a shared machine) — in four variants:
 
-* ``null/own``    — a do-nothing motor driver, one setpoint loop per agent;
-* ``null/shared`` — a do-nothing driver, every agent ticked by one
-  :class:`tilenet.agent.ticker.SharedTicker`;
+* ``null/own``    — a do-nothing motor driver, each agent on its own
+  :class:`tilenet.agent.ticker.DeadlineTimer`;
+* ``null/shared`` — a do-nothing driver, every agent ticked by the array's
+  :class:`tilenet.agent.ticker.SharedTicker` (the virtual array's default);
 * ``sim/own`` and ``sim/shared`` — the same with the :class:`sim.motors`
   motor model, i.e. what a virtual array costs.
 
@@ -32,8 +35,7 @@ import looptime
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.virtual_array import VirtualArray
-from tilenet.agent.ticker import SharedTicker
+from sim.virtual_array import VirtualArray, VirtualArrayConfig
 from tilenet.motor_driver import Calibration
 
 PERIOD = 1 / 250
@@ -70,7 +72,7 @@ class NullDriver:
 
 
 def _run(coro_fn: Any) -> tuple[float, Any]:
-    loop = looptime.new_event_loop(start=0)
+    loop = looptime.new_event_loop(start=0, noop_cycles=1)
     try:
         t0 = time.perf_counter()
         result = loop.run_until_complete(coro_fn())
@@ -96,27 +98,30 @@ def baseline_us(n_tasks: int, seconds: float) -> float:
         return sum(t.result() for t in tasks)
 
     wall, ticks = _run(main)
-    return wall / ticks * 1e6
+    return float(wall / ticks * 1e6)
 
 
 def agent_us(n: int, seconds: float, *, null: bool, shared: bool) -> dict[str, float]:
-    async def main() -> int:
-        va = VirtualArray(n, n)
-        ticker = SharedTicker(PERIOD)
+    async def main() -> tuple[float, float, int]:
+        va = VirtualArray(n, n, VirtualArrayConfig(shared_ticker=shared))
         for rc, agent in va.tiles():
             if null:
                 agent.driver = NullDriver(va.drivers[rc].read_angles(0.0))
-            if shared:
-                agent.ticker = ticker
-        async with asyncio.TaskGroup() as tg:
-            task = tg.create_task(ticker.run())
-            async with va:
-                await asyncio.sleep(seconds)
-            task.cancel()
-        return sum(a.counters.ticks for _, a in va.tiles())
+        async with va:
+            ticks0 = sum(a.counters.ticks for _, a in va.tiles())
+            w0, c0 = time.perf_counter(), time.process_time()
+            await asyncio.sleep(seconds)
+            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+            ticks = sum(a.counters.ticks for _, a in va.tiles()) - ticks0
+        return wall, cpu, ticks
 
-    wall, ticks = _run(main)
-    return {"us_per_tile_tick": wall / ticks * 1e6, "sim_s_per_wall_s": seconds / wall}
+    _, (wall, cpu, ticks) = _run(main)
+    return {
+        "us_per_tile_tick": wall / ticks * 1e6,
+        "cpu_us_per_tile_tick": cpu / ticks * 1e6,
+        "sim_s_per_wall_s": seconds / wall,
+        "sim_s_per_cpu_s": seconds / cpu,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     sizes = [int(s) for s in args.sizes.split(",") if s]
     rows: list[dict[str, Any]] = []
     print(
-        f"{'N×N':>6} {'variant':>12} {'µs/tile-tick':>13} {'× baseline':>11} {'sim s/wall s':>13}"
+        f"{'N×N':>6} {'variant':>12} {'µs/tile-tick':>13} {'(cpu)':>7} {'× baseline':>11} "
+        f"{'sim s/wall s':>13} {'(cpu)':>7}"
     )
     for n in sizes:
         seconds = args.seconds if n < 32 else min(args.seconds, 0.5)
@@ -143,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 print(
                     f"{n:>3}×{n:<2} {variant:>12} {fig['us_per_tile_tick']:>13.1f} "
-                    f"{ratio:>11.2f} {fig['sim_s_per_wall_s']:>13.2f}"
+                    f"{fig['cpu_us_per_tile_tick']:>7.1f} {ratio:>11.2f} "
+                    f"{fig['sim_s_per_wall_s']:>13.2f} {fig['sim_s_per_cpu_s']:>7.2f}"
                 )
     args.out.mkdir(parents=True, exist_ok=True)
     report = {

@@ -3,6 +3,7 @@
     python bench/manipulation.py --out out/bench            # everything (~20-40 min on 2 cores)
     python bench/manipulation.py --quick                    # 2 starts per task, 1 seed
     python bench/manipulation.py --only cube --phi-meaning plate_tilt
+    python bench/manipulation.py --physics mujoco --quick --only cube   # the [mujoco] extra
 
 Every run is a full closed loop (:func:`sim.closed_loop.simulate`): the coordinator
 talking the wire protocol to real tile agents on the simulated bus, the motor
@@ -12,25 +13,28 @@ model, the 2.5D surface physics and the ground-truth tracker, in virtual time
 * ``puck-cycle``   puck tile to tile round the 2×2, three cycles (12 legs), 3 seeds;
 * ``sphere-cycle`` sphere strip to strip through the material round the centre,
   three cycles, tiles discouraged in the plan (``inter_tile_to_tile`` ×5), 3 seeds;
+* ``puck-material-cycle``, ``sphere-tile-cycle``  the other transport mode for
+  each (the paper: every object could use both), 3 seeds;
 * ``cube``         cube to (150.5, −110.5) from 8 starts;
 * ``tetrahedron``  tetrahedron to (−155.5, 115.5) from 8 starts;
 * ``cube-4x4``     cube across a 4×4 array to (411.5, −371.5) from 4 starts;
-* ``cube-default-gains``  the cube task from 2 starts with the controller's
-  default centring gains (to show why the bench tunes them, see below).
+* ``cube-untuned-gains``  the cube task from 2 starts with the controller's
+  first, untuned centring gains (φ ≤ 0.15 rad; to show why they were changed).
 
 every run with tracker noise 0.3 mm and latency 10 ms (:data:`NOISE_MM`, :data:`LATENCY_S`), each
 under both readings of the pose table's φ (``polar``: the wire meaning,
 the 25° entries saturate; ``plate_tilt``: halved under the mirror model).
 
-Centring gains: the controller's default PID limit φ ≤ 0.15 rad is a plate tilt of
+Centring gains: the controller's first PID limit φ ≤ 0.15 rad is a plate tilt of
 0.30 rad (17.2°) under the mirror model, below the friction angle of the
 simulated sliders (atan 0.35 = 19.3°), so a sticking cube is never moved by
 it. The bench uses ``phi_max_rad = 0.20`` (plate tilt 22.9°, just past the
 friction angle), ``ki = 0.004 rad/(mm·s)``, ``kd = 0.004 rad·s/mm``,
 ``integral_limit = 100 mm·s`` (``docs/sim_controller.toml``) for every task but
-``cube-default-gains``. They were chosen on this bench's own cube and
+``cube-untuned-gains``. They were chosen on this bench's own cube and
 tetrahedron tasks among three candidates (φ_max 0.25 with kd 0.002 let sliders
-overshoot off the tile: 25/32; these: 31/32), so they are tuned, not predicted.
+overshoot off the tile: 25/32; these: 31/32), so they are tuned, not predicted;
+they are now the controller's defaults (``tilenet.control.CentringGains``).
 
 Writes ``manipulation.json`` (every run, without trajectories),
 ``manipulation.md`` (the table) and one trajectory figure per task and φ
@@ -41,6 +45,7 @@ measured in virtual time; wall time per run is reported alongside.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import statistics
@@ -54,7 +59,8 @@ from typing import Any
 
 from sim.closed_loop import SimRunSpec, cycle_targets, simulate
 from sim.physics import ObjectKind
-from tilenet.control import ControllerConfig, load_controller_config
+from sim.physics.backends import PHYSICS_BACKENDS, backend_available
+from tilenet.control import CentringGains, ControllerConfig, load_controller_config
 from tilenet.geometry import ArrayGeometry
 from tilenet.planning import PlanningWeights, TransitionWeights
 from tilenet.regions import RegionPartition
@@ -63,6 +69,12 @@ from tilenet.regions import RegionPartition
 SIM_CONFIG_FILE = Path(__file__).resolve().parents[1] / "docs" / "sim_controller.toml"
 SIM_CONFIG = load_controller_config(SIM_CONFIG_FILE)
 SIM_GAINS = SIM_CONFIG.centring
+#: The controller's first centring gains, before the bench tuned them.
+UNTUNED = ControllerConfig(
+    centring=CentringGains(
+        phi_max_rad=0.15, ki_rad_per_mm_s=0.001, kd_rad_s_per_mm=0.002, integral_limit_mm_s=50.0
+    )
+)
 ROLLING_CONFIG = ControllerConfig(
     centring=SIM_GAINS,
     planning=PlanningWeights(transition=TransitionWeights(inter_tile_to_tile=5.0)),
@@ -96,7 +108,16 @@ CUBE_4X4_STARTS: tuple[tuple[float, float], ...] = (
     (130.5, -391.5),
     (-391.5, -130.5),
 )
-TASKS = ("puck-cycle", "sphere-cycle", "cube", "tetrahedron", "cube-4x4", "cube-default-gains")
+TASKS = (
+    "puck-cycle",
+    "sphere-cycle",
+    "puck-material-cycle",
+    "sphere-tile-cycle",
+    "cube",
+    "tetrahedron",
+    "cube-4x4",
+    "cube-untuned-gains",
+)
 MEANINGS = ("polar", "plate_tilt")
 
 
@@ -130,6 +151,38 @@ def jobs(tasks: Sequence[str], meanings: Sequence[str], *, quick: bool) -> list[
                     latency_s=LATENCY_S,
                 )
                 out.append(Job("puck-cycle", f"seed {seed}", spec))
+        if "puck-material-cycle" in tasks:
+            targets = tuple(cycle_targets(part2, "material", 3))
+            for seed in seeds:
+                spec = SimRunSpec(
+                    object=ObjectKind.PUCK,
+                    start=targets[-1],
+                    targets=targets,
+                    seed=seed,
+                    phi_meaning=pm,
+                    controller=ROLLING_CONFIG,
+                    timeout_s=150.0,
+                    task="material cycle ×3",
+                    noise_mm=NOISE_MM,
+                    latency_s=LATENCY_S,
+                )
+                out.append(Job("puck-material-cycle", f"seed {seed}", spec))
+        if "sphere-tile-cycle" in tasks:
+            targets = tuple(cycle_targets(part2, "tiles", 3))
+            for seed in seeds:
+                spec = SimRunSpec(
+                    object=ObjectKind.SPHERE,
+                    start=targets[-1],
+                    targets=targets,
+                    seed=seed,
+                    phi_meaning=pm,
+                    controller=SIM_CONFIG,
+                    timeout_s=200.0,
+                    task="tile-to-tile cycle ×3",
+                    noise_mm=NOISE_MM,
+                    latency_s=LATENCY_S,
+                )
+                out.append(Job("sphere-tile-cycle", f"seed {seed}", spec))
         if "sphere-cycle" in tasks:
             targets = tuple(cycle_targets(part2, "material", 3))
             for seed in seeds:
@@ -150,7 +203,7 @@ def jobs(tasks: Sequence[str], meanings: Sequence[str], *, quick: bool) -> list[
             ("cube", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS, 2, SIM_CONFIG),
             ("tetrahedron", ObjectKind.TETRAHEDRON, TETRA_TARGET, TETRA_STARTS, 2, SIM_CONFIG),
             ("cube-4x4", ObjectKind.CUBE, CUBE_4X4_TARGET, CUBE_4X4_STARTS, 4, SIM_CONFIG),
-            ("cube-default-gains", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS[:2], 2, None),
+            ("cube-untuned-gains", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS[:2], 2, UNTUNED),
         ):
             if task not in tasks:
                 continue
@@ -240,10 +293,12 @@ def table(results: list[dict[str, Any]]) -> str:
 _TASK_NAMES = {
     "puck-cycle": "puck, tile-to-tile cycle ×3 (2×2)",
     "sphere-cycle": "sphere, material cycle ×3 (2×2)",
+    "puck-material-cycle": "puck, material cycle ×3 (2×2)",
+    "sphere-tile-cycle": "sphere, tile-to-tile cycle ×3 (2×2)",
     "cube": "cube → (150.5, −110.5) (2×2)",
     "tetrahedron": "tetrahedron → (−155.5, 115.5) (2×2)",
     "cube-4x4": "cube → (411.5, −371.5) (4×4)",
-    "cube-default-gains": "cube → (150.5, −110.5), default PID gains",
+    "cube-untuned-gains": "cube → (150.5, −110.5), untuned PID gains",
 }
 
 
@@ -287,8 +342,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--phi-meaning", action="append", choices=MEANINGS, default=None)
     ap.add_argument("--quick", action="store_true", help="2 starts per task, one seed")
     ap.add_argument("--workers", type=int, default=2, help="parallel processes (2)")
+    ap.add_argument(
+        "--physics",
+        choices=PHYSICS_BACKENDS,
+        default="25d",
+        help="surface physics (25d; mujoco needs the [mujoco] extra and writes "
+        "manipulation_mujoco.*)",
+    )
+    ap.add_argument(
+        "--pose-rate",
+        type=float,
+        default=100.0,
+        metavar="HZ",
+        help="how often the physics reads the motors' poses (100 Hz)",
+    )
     args = ap.parse_args(argv)
-    todo = jobs(args.only or TASKS, args.phi_meaning or MEANINGS, quick=args.quick)
+    if not backend_available(args.physics):
+        ap.error(
+            f"physics backend {args.physics!r} is not installed: pip install 'tilenet[mujoco]'"
+        )
+    todo = [
+        dataclasses.replace(
+            j,
+            spec=dataclasses.replace(j.spec, physics=args.physics, pose_rate_hz=args.pose_rate),
+        )
+        for j in jobs(args.only or TASKS, args.phi_meaning or MEANINGS, quick=args.quick)
+    ]
+    name = "manipulation" if args.physics == "25d" else f"manipulation_{args.physics}"
+    if args.pose_rate != 100.0:
+        name += f"_{args.pose_rate:g}hz"
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
@@ -302,15 +384,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 flush=True,
             )
     total = time.perf_counter() - t0
-    folder = args.out / "manipulation"
+    folder = args.out / name
     folder.mkdir(parents=True, exist_ok=True)
     figs = figures(results, folder)
     md = table(results)
     slim = [{k: v for k, v in r.items() if k != "trajectory_xy"} for r in results]
-    (args.out / "manipulation.json").write_text(
-        json.dumps({"wall_s": total, "runs": slim}, indent=1)
-    )
-    (args.out / "manipulation.md").write_text(md + "\n")
+    (args.out / f"{name}.json").write_text(json.dumps({"wall_s": total, "runs": slim}, indent=1))
+    (args.out / f"{name}.md").write_text(md + "\n")
     print()
     print(md)
     print(f"\n{len(results)} runs in {total:.0f} s wall; figures: {', '.join(map(str, figs))}")

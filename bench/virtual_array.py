@@ -5,13 +5,17 @@ Usage: ``python bench/virtual_array.py [--out out/bench] [--sizes 2,4,8,16,32]
 
 For each N×N array (enumerated from the host, then idle: agents exchanging
 NeighbourPose/LinkState, setpoint loops at the default 250 Hz, motors
-integrated in one bank) run in virtual time (``looptime``):
+integrated in one bank) run in virtual time (:func:`sim.virtual_array.run_virtual`:
+``looptime`` with one no-op cycle per clock jump):
 
 * **µs per tile-tick** = wall time of the measured window / setpoint ticks of
   every tile in it, and **simulated seconds per wall second** (target: 8×8 ≥ 2,
-  i.e. twice real time). ``--seconds`` simulated seconds per run, ``--big-seconds``
-  for N ≥ 16 (keep 32×32 short). Both the default (one setpoint loop task per
-  tile) and ``shared_ticker`` (one wake-up per period for the array) are timed.
+  i.e. twice real time), each also from this process's CPU time (another
+  process on the machine slows the wall clock, not the CPU figure).
+  ``--seconds`` simulated seconds per run, ``--big-seconds`` for N ≥ 16 (keep
+  32×32 short). The default configuration (every agent ticked by the array's
+  shared ticker: one wake-up per period) and ``shared_ticker=False`` (each agent
+  on its own deadline timer, one timer handle per tile per tick) are timed.
   Baseline measured in the same run: N² bare asyncio tasks sleeping to absolute
   4 ms deadlines (the floor of "one task per tile"), as a ratio.
 * **Broadcast latency to the farthest tile**: from the root tile receiving a
@@ -23,7 +27,8 @@ integrated in one bank) run in virtual time (``looptime``):
   array for 0.3 simulated s, divided by N²) for N ≤ 16 (tracemalloc slows
   everything ~5×, so the timing runs do not use it).
 
-Prints a table and writes ``<out>/virtual_array.json``.
+Prints a table and writes ``<out>/virtual_array.json`` (with the machine's
+load average before and after, which says how far wall figures can be trusted).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import argparse
 import asyncio
 import gc
 import json
+import os
 import platform
 import statistics
 import sys
@@ -205,16 +211,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("sizes must be 1..64 and seconds > 0")
 
     rows: list[dict[str, Any]] = []
+    load_before = os.getloadavg()
     print(
-        "wall = elapsed time; cpu = this process's CPU time (differs on a loaded machine)\n"
-        f"{'N×N':>6} {'µs/tile-tick':>13} {'(cpu)':>7} {'shared':>7} {'bare task':>10} "
-        f"{'ratio':>6} {'sim s/wall s':>13} {'(cpu)':>6} {'shared':>7} {'bcast µs':>9} "
-        f"{'bound µs':>9} {'ratio':>6} {'worst':>6} {'kB/tile':>8}"
+        f"load average {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f} on "
+        f"{os.cpu_count()} CPUs\n"
+        "wall = elapsed time; cpu = this process's CPU time (differs on a loaded machine);\n"
+        "default = shared ticker; own = one deadline timer per tile\n"
+        f"{'N×N':>6} {'µs/tile-tick':>13} {'(cpu)':>7} {'own':>6} {'(cpu)':>6} "
+        f"{'bare task':>10} {'ratio':>6} {'sim s/wall s':>13} {'(cpu)':>6} {'own':>6} "
+        f"{'(cpu)':>6} {'bcast µs':>9} {'bound µs':>9} {'ratio':>6} {'worst':>6} {'kB/tile':>8}"
     )
     for n in sizes:
         seconds = args.seconds if n < 16 else args.big_seconds
-        own = speed(n, seconds, shared=False)
         shared = speed(n, seconds, shared=True)
+        own = speed(n, seconds, shared=False)
         bare = bare_tasks(n * n, min(seconds, 1.0))
         bcast = broadcast_latency(n, args.repeats) if n > 1 else None
         mem = memory_per_tile(n) if n <= args.memory_max else None
@@ -222,10 +232,11 @@ def main(argv: list[str] | None = None) -> int:
             "n": n,
             "tiles": n * n,
             "simulated_s": seconds,
-            "own_loop": own,
+            "default": shared,
             "shared_ticker": shared,
+            "own_timer": own,
             "bare_task_us_per_wakeup": bare,
-            "us_per_tile_tick_vs_bare_task": own["us_per_tile_tick"] / bare,
+            "us_per_tile_tick_vs_bare_task": shared["us_per_tile_tick"] / bare,
             "broadcast": bcast,
             "peak_bytes_per_tile": mem,
         }
@@ -233,10 +244,12 @@ def main(argv: list[str] | None = None) -> int:
         nan = float("nan")
         b = bcast or {}
         print(
-            f"{n:>3}×{n:<2} {own['us_per_tile_tick']:>13.1f} {own['cpu_us_per_tile_tick']:>7.1f} "
-            f"{shared['us_per_tile_tick']:>7.1f} {bare:>10.2f} "
-            f"{own['us_per_tile_tick'] / bare:>6.1f} {own['sim_s_per_wall_s']:>13.2f} "
-            f"{own['sim_s_per_cpu_s']:>6.2f} {shared['sim_s_per_wall_s']:>7.2f} "
+            f"{n:>3}×{n:<2} {shared['us_per_tile_tick']:>13.1f} "
+            f"{shared['cpu_us_per_tile_tick']:>7.1f} {own['us_per_tile_tick']:>6.1f} "
+            f"{own['cpu_us_per_tile_tick']:>6.1f} {bare:>10.2f} "
+            f"{shared['us_per_tile_tick'] / bare:>6.1f} {shared['sim_s_per_wall_s']:>13.2f} "
+            f"{shared['sim_s_per_cpu_s']:>6.2f} {own['sim_s_per_wall_s']:>6.2f} "
+            f"{own['sim_s_per_cpu_s']:>6.2f} "
             f"{b.get('median_us', nan):>9.1f} {b.get('bound_us', nan):>9.1f} "
             f"{b.get('median_ratio', nan):>6.3f} {b.get('worst_ratio', nan):>6.3f} "
             f"{(mem or nan) / 1024:>8.1f}",
@@ -245,21 +258,27 @@ def main(argv: list[str] | None = None) -> int:
     summary: dict[str, Any] = {}
     eight = next((r for r in rows if r["n"] == 8), None)
     if eight is not None:
-        rt = eight["own_loop"]["sim_s_per_wall_s"]
+        rt = eight["default"]["sim_s_per_wall_s"]
         summary["8x8_sim_s_per_wall_s"] = rt
-        summary["8x8_sim_s_per_cpu_s"] = eight["own_loop"]["sim_s_per_cpu_s"]
-        summary["8x8_shared_ticker_sim_s_per_wall_s"] = eight["shared_ticker"]["sim_s_per_wall_s"]
+        summary["8x8_sim_s_per_cpu_s"] = eight["default"]["sim_s_per_cpu_s"]
+        summary["8x8_own_timer_sim_s_per_wall_s"] = eight["own_timer"]["sim_s_per_wall_s"]
+        summary["8x8_own_timer_sim_s_per_cpu_s"] = eight["own_timer"]["sim_s_per_cpu_s"]
         summary["8x8_meets_target"] = rt >= TARGET_8X8_REALTIME
     ratios = [r["broadcast"]["worst_ratio"] for r in rows if r["broadcast"]]
     if ratios:
         summary["broadcast_worst_ratio"] = max(ratios)
         summary["broadcast_meets_target"] = max(ratios) <= TARGET_BROADCAST_RATIO
+    load_after = os.getloadavg()
+    print(f"load average {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f} after")
     print(json.dumps(summary))
     args.out.mkdir(parents=True, exist_ok=True)
     result = {
         "benchmark": "virtual_array",
         "python": sys.version.split()[0],
         "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average_before": load_before,
+        "load_average_after": load_after,
         "setpoint_rate_hz": 1.0 / PERIOD,
         "targets": {
             "8x8_sim_s_per_wall_s": TARGET_8X8_REALTIME,

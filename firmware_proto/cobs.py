@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from firmware_proto.errors import CobsError
 
-__all__ = ["cobs_decode", "cobs_encode", "cobs_max_encoded_len"]
+__all__ = ["cobs_decode", "cobs_decode_buffer", "cobs_encode", "cobs_max_encoded_len"]
 
 
 def cobs_max_encoded_len(n: int) -> int:
@@ -44,31 +44,35 @@ def cobs_encode(data: bytes) -> bytes:
 
 def cobs_decode(data: bytes) -> bytes:
     """Decode one COBS block (no delimiter). Raises :class:`CobsError`."""
+    return bytes(cobs_decode_buffer(data))
+
+
+def cobs_decode_buffer(data: bytes) -> bytearray:
+    """:func:`cobs_decode` into a fresh bytearray (the codec's hot path skips a copy)."""
     n = len(data)
     if n == 0:
         raise CobsError("empty COBS block", data)
     if 0 in data:
         raise CobsError(f"0x00 inside the block at offset {data.index(0)}", data)
-    # Every code byte after the first becomes the 0x00 it stands for, then the
-    # first code byte is dropped. A 0xFF code (no implied zero) takes the general
-    # path; frames shorter than 254 bytes never contain one.
-    out = bytearray(data)
-    i = 0
-    code = out[0]
-    while True:
-        if code == 0xFF:
-            return _cobs_decode_general(data)
-        j = i + code
-        if j >= n:
-            if j > n:
-                raise CobsError(f"code 0x{code:02x} at offset {i} runs past the end ({n})", data)
-            return bytes(out[1:])
-        code = out[j]
-        out[j] = 0
-        i = j
+    if n < 255:
+        # Every code byte after the first becomes the 0x00 it stands for, then the
+        # first code byte is dropped. No code in a block this short can be a
+        # valid 0xFF (no implied zero): one would point past the end, so a
+        # well-formed block walks exactly onto n. Anything else (a code running
+        # past the end) is left to the general path, which words the error.
+        out = bytearray(data)
+        j = out[0]
+        while j < n:
+            code = out[j]
+            out[j] = 0
+            j += code
+        if j == n:
+            del out[0]  # O(1): bytearray drops leading bytes by moving its start
+            return out
+    return _cobs_decode_general(data)
 
 
-def _cobs_decode_general(data: bytes) -> bytes:
+def _cobs_decode_general(data: bytes) -> bytearray:
     n = len(data)
     out = bytearray()
     i = 0
@@ -81,4 +85,4 @@ def _cobs_decode_general(data: bytes) -> bytes:
         i = j
         if code != 0xFF and i < n:
             out.append(0)
-    return bytes(out)
+    return out

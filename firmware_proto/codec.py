@@ -16,12 +16,14 @@ cobs → truncated → crc → bad_version → unknown_type → bad_schema → b
 
 from __future__ import annotations
 
+import struct
 import zlib
+from collections.abc import Callable
 from typing import Any
 
 import msgpack
 
-from firmware_proto.cobs import cobs_decode, cobs_encode
+from firmware_proto.cobs import cobs_decode_buffer, cobs_encode
 from firmware_proto.constants import DELIMITER, MAX_FRAME_WIRE_BYTES
 from firmware_proto.errors import (
     ERROR_KINDS,
@@ -62,13 +64,33 @@ MIN_DECODED_BYTES: int = HEADER_SIZE + 1 + CRC_SIZE
 
 _DELIM = bytes([DELIMITER])
 _crc32 = zlib.crc32
-_packb = msgpack.packb
+#: CRC-32 residue: zlib.crc32(x + crc32(x).to_bytes(4, "little")) for every x, and for
+#: a given x no other 4-byte trailer gives it (the CRC of the last 32 bits is a
+#: bijection), so "crc32(frame) == residue" is exactly "stored CRC == computed CRC"
+#: for one crc32 over the whole frame, with no slicing and no int.from_bytes.
+_CRC_RESIDUE: int = 0x2144DF1C
+_CRC = struct.Struct("<I")
+# One long-lived Packer: msgpack.packb builds a new Packer (and parses its options)
+# on every call, about as long as packing a small body. Safe to share: the C
+# Packer holds the GIL for a whole pack() (no default= callback can re-enter it)
+# and resets its buffer when a pack fails.
+_pack = msgpack.Packer(use_single_float=True, use_bin_type=True, autoreset=True).pack
+# msgpack ≥ 1.0 (pyproject pins ≥ 1.0.7) already defaults to raw=False,
+# strict_map_key=True; spelling them out per call costs keyword parsing on
+# every frame.
 _unpackb = msgpack.unpackb
+_header_pack = HEADER.pack
+_header_unpack_from = HEADER.unpack_from
+#: type id → (schema tag, field count, body builder, class): one lookup per frame.
+_BODIES: dict[int, tuple[int, int, Callable[[Any], Body], type[Body]]] = {
+    t: (SCHEMA_TAGS[t], len(cls.FIELDS), cls._FROM_WIRE, cls) for t, cls in CATALOGUE.items()
+}
 
 
 def pack_body(body: Body) -> bytes:
     """The msgpack bytes of a body: a positional array, floats as float32, bytes as bin."""
-    out: bytes = _packb(body.to_wire(), use_single_float=True, use_bin_type=True)
+    # body._GET(body) is body.to_wire() without the extra Python frame (hot path).
+    out: bytes = _pack(body._GET(body))
     return out
 
 
@@ -80,7 +102,7 @@ def encode_frame(header: Header, payload: bytes) -> bytes:
     Raises :class:`FrameTooLong`.
     """
     raw = header.pack() + payload
-    raw += _crc32(raw).to_bytes(4, "little")
+    raw += _CRC.pack(_crc32(raw))
     enc = cobs_encode(raw)
     if len(enc) > MAX_ENCODED_BYTES:
         raise FrameTooLong(len(enc) + 1, MAX_FRAME_WIRE_BYTES)
@@ -91,22 +113,18 @@ def encode(message: Message) -> bytes:
     """One whole frame for ``message``, delimiter included. Raises FrameTooLong."""
     body = message.body
     t = body.TYPE
-    payload = _packb(body.to_wire(), use_single_float=True, use_bin_type=True)
-    raw = (
-        HEADER.pack(
-            PROTOCOL_VERSION,
-            t,
-            SCHEMA_TAGS[t],
-            message.flags,
-            message.seq,
-            message.src,
-            message.dst,
-            message.hops,
-            message.hop_limit,
-        )
-        + payload
-    )
-    raw += _crc32(raw).to_bytes(4, "little")
+    raw = _header_pack(
+        PROTOCOL_VERSION,
+        t,
+        SCHEMA_TAGS[t],
+        message.flags,
+        message.seq,
+        message.src,
+        message.dst,
+        message.hops,
+        message.hop_limit,
+    ) + _pack(body._GET(body))
+    raw += _CRC.pack(_crc32(raw))
     enc = cobs_encode(raw)
     if len(enc) > MAX_ENCODED_BYTES:
         raise FrameTooLong(len(enc) + 1, MAX_FRAME_WIRE_BYTES)
@@ -116,39 +134,38 @@ def encode(message: Message) -> bytes:
 def decode_frame(frame: bytes) -> Message | ProtocolError:
     """Decode one COBS block (delimiter stripped). Never raises on bad input."""
     try:
-        raw = cobs_decode(frame)
+        raw = cobs_decode_buffer(frame)
     except CobsError as e:
         return e
     n = len(raw)
     if n < MIN_DECODED_BYTES:
         return TruncatedError(n, MIN_DECODED_BYTES, frame)
-    got = int.from_bytes(raw[-4:], "little")
-    expected = _crc32(raw[:-4])
-    if got != expected:
-        return CrcError(expected, got, frame)
-    version, t, schema, flags, seq, src, dst, hops, hop_limit = HEADER.unpack_from(raw)
+    if _crc32(raw) != _CRC_RESIDUE:
+        (got,) = _CRC.unpack_from(raw, n - CRC_SIZE)
+        return CrcError(_crc32(memoryview(raw)[:-CRC_SIZE]), got, frame)
+    version, t, schema, flags, seq, src, dst, hops, hop_limit = _header_unpack_from(raw)
     if version != PROTOCOL_VERSION:
         return VersionMismatch(Header.unpack(raw), PROTOCOL_VERSION, frame)
-    cls = CATALOGUE.get(t)
-    if cls is None:
+    entry = _BODIES.get(t)
+    if entry is None:
         return UnknownType(Header.unpack(raw), frame)
-    tag = SCHEMA_TAGS[t]
+    tag, n_fields, from_wire, cls = entry
     if schema != tag:
         return SchemaMismatch(Header.unpack(raw), tag, frame)
     try:
-        items: Any = _unpackb(raw[HEADER_SIZE:-4], raw=False, strict_map_key=True)
+        items: Any = _unpackb(raw[HEADER_SIZE:-CRC_SIZE])
     except Exception as e:  # msgpack raises many types (ExtraData, FormatError, ValueError...)
         return BadBody(Header.unpack(raw), f"msgpack: {type(e).__name__}: {e}", frame)
     if type(items) is not list:
         return BadBody(Header.unpack(raw), f"body is {type(items).__name__}, not an array", frame)
-    if len(items) != len(cls.FIELDS):
+    if len(items) != n_fields:
         return BadBody(
             Header.unpack(raw),
-            f"{cls.__name__} has {len(cls.FIELDS)} fields, body has {len(items)}",
+            f"{cls.__name__} has {n_fields} fields, body has {len(items)}",
             frame,
         )
     try:
-        body = cls.from_wire(items)
+        body = from_wire(items)
     except MessageValueError as e:
         return BadBody(Header.unpack(raw), str(e), frame)
     return trusted_message(body, seq, src, dst, flags, hops, hop_limit)

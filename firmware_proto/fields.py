@@ -89,12 +89,12 @@ class Field:
         """Source accepting the value in local ``v`` (see :class:`Inline`).
 
         Constants the source needs are added to the namespace ``ns`` under names
-        prefixed with ``v``. This default calls :meth:`check` (which raises on a
-        bad value, as the fallback would: earlier fields have passed by then).
+        prefixed with ``v``; the builder defines ``owner`` (the message class
+        name). This default calls :meth:`check`, which raises on a bad value just
+        as the fallback would (every earlier field has passed by then).
         """
         ns[f"{v}_check"] = self.check
-        ns[f"{v}_owner"] = "?"  # replaced by the builder with the class name
-        return Inline((f"{v} = {v}_check({v}_owner, {v})",), v)
+        return Inline((f"{v} = {v}_check(owner, {v})",), v)
 
     def signature(self) -> str:
         """Canonical text of the field's wire contract (feeds the schema fingerprint)."""
@@ -162,7 +162,7 @@ class F32x3(F32):
         parts = (f"{v}_0", f"{v}_1", f"{v}_2")
         return Inline(
             (
-                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != 3: {reject}",
+                _sequence_test(v, 3, reject),
                 f"{', '.join(parts)} = {v}",
                 *(_float_test(p, reject, bounds=v) for p in parts),
             ),
@@ -225,8 +225,7 @@ class UIntx(UInt):
         ns[f"{v}_lo"], ns[f"{v}_hi"] = self.lo, self.hi
         return Inline(
             (
-                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != {self.count}:"
-                f" {reject}",
+                _sequence_test(v, self.count, reject),
                 f"for {v}_x in {v}:",
                 f"    if type({v}_x) is not int or not {v}_lo <= {v}_x <= {v}_hi: {reject}",
             ),
@@ -277,8 +276,7 @@ class Boolx(Field):
     def inline(self, v: str, ns: dict[str, Any], reject: str) -> Inline:
         return Inline(
             (
-                f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != {self.count}:"
-                f" {reject}",
+                _sequence_test(v, self.count, reject),
                 f"for {v}_x in {v}:",
                 f"    if type({v}_x) is not bool: {reject}",
             ),
@@ -403,3 +401,8 @@ def _float_test(v: str, reject: str, bounds: str | None = None) -> str:
         f"if (type({v}) is not float and type({v}) is not int) or not {b}_lo <= {v} <= {b}_hi:"
         f" {reject}"
     )
+
+
+def _sequence_test(v: str, count: int, reject: str) -> str:
+    # Same test as the checks of the tuple fields: a tuple or list of exactly ``count``.
+    return f"if (type({v}) is not tuple and type({v}) is not list) or len({v}) != {count}: {reject}"

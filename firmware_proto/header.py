@@ -65,7 +65,7 @@ class Header:
     hop_limit: int
 
     @classmethod
-    def unpack(cls, data: bytes) -> Header:
+    def unpack(cls, data: bytes | bytearray | memoryview) -> Header:
         """Parse the first HEADER_SIZE bytes of ``data``."""
         return cls(*HEADER.unpack_from(data))
 

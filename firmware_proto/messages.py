@@ -36,8 +36,11 @@ Broadcast frames are never acked.
 
 from __future__ import annotations
 
+import linecache
 import math
+import struct
 import zlib
+from collections.abc import Callable, Sequence
 from dataclasses import KW_ONLY, dataclass, replace
 from dataclasses import fields as dc_fields
 from operator import attrgetter
@@ -54,7 +57,19 @@ from firmware_proto.errors import (
     UnknownType,
     VersionMismatch,
 )
-from firmware_proto.fields import F32, Bool, Boolx, Bytes, Enum, F32x3, Field, Str, UInt, UIntx
+from firmware_proto.fields import (
+    F32,
+    Bool,
+    Boolx,
+    Bytes,
+    Enum,
+    F32x3,
+    Field,
+    Inline,
+    Str,
+    UInt,
+    UIntx,
+)
 from firmware_proto.header import DEFAULT_HOP_LIMIT, PROTOCOL_VERSION, Flags
 
 __all__ = [
@@ -134,28 +149,104 @@ class Body:
     _NAMES: ClassVar[tuple[str, ...]] = ()
     _CHECKS: ClassVar[tuple[tuple[str, Any], ...]] = ()
     _GET: ClassVar[Any] = staticmethod(lambda _self: ())
+    #: Body builder from a decoded list; registration installs the generated one
+    #: (see _compile_builders), as it does ``__post_init__``.
+    _FROM_WIRE: ClassVar[Any] = staticmethod(lambda items: _checked_from_wire(Body, items))
 
     def __post_init__(self) -> None:
-        owner = type(self).__name__
-        for name, check in self._CHECKS:
-            _setattr(self, name, check(owner, getattr(self, name)))
+        # Registration replaces this with the generated equivalent for each class.
+        _checked_post_init(self)
 
     @classmethod
-    def from_wire(cls, items: list[Any]) -> Body:
+    def from_wire(cls, items: Sequence[Any]) -> Body:
         """Build from a decoded positional list (same validation as the constructor).
 
         Raises MessageValueError; the caller has checked ``len(items)``.
         """
-        self = _new(cls)
-        owner = cls.__name__
-        for (name, check), value in zip(cls._CHECKS, items, strict=True):
-            _setattr(self, name, check(owner, value))
-        return self
+        out: Body = cls._FROM_WIRE(items)
+        return out
 
     def to_wire(self) -> tuple[Any, ...]:
         """The body as a positional tuple ready for msgpack (IntEnums pack as ints)."""
         out: tuple[Any, ...] = self._GET(self)
         return out
+
+
+def _checked_post_init(self: Body) -> None:
+    # Reference validation: every field's Field.check in order; the first bad one raises.
+    owner = type(self).__name__
+    for name, check in self._CHECKS:
+        _setattr(self, name, check(owner, getattr(self, name)))
+
+
+def _checked_from_wire(cls: type[Body], items: Sequence[Any]) -> Body:
+    self = _new(cls)
+    owner = cls.__name__
+    for (name, check), value in zip(cls._CHECKS, items, strict=True):
+        _setattr(self, name, check(owner, value))
+    return self
+
+
+def _slot_setter(cls: type, name: str) -> Callable[[Any, Any], None]:
+    setter: Callable[[Any, Any], None] = cls.__dict__[name].__set__
+    return setter
+
+
+def _compile_builders(cls: type[Body]) -> tuple[Callable[[Sequence[Any]], Body], Any]:
+    """Generate ``from_wire(items)`` and ``__post_init__(self)`` for ``cls`` from its FIELDS.
+
+    Why generated (as dataclasses generates ``__init__``): the reference paths
+    above make two calls per field plus a loop, several µs per body and most of
+    a decode. The generated functions run every field's
+    :meth:`~firmware_proto.fields.Field.inline` test in one frame and round all
+    float fields to binary32 with one ``struct`` call. On the first value a test
+    does not accept they hand the *original* input to the reference path, so
+    the errors raised (and their wording) are exactly the reference ones. The
+    source is registered with linecache, so tracebacks and debuggers show it.
+    """
+    names = cls._NAMES
+    local = [f"v{i}" for i in range(len(names))]
+    ns: dict[str, Any] = {
+        "cls": cls,
+        "owner": cls.__name__,
+        "new": _new,
+        "checked_from_wire": _checked_from_wire,
+        "checked_post_init": _checked_post_init,
+    }
+    # Storing through the slot descriptors' __set__ skips the attribute lookup
+    # object.__setattr__ does by name (and, like it, the frozen __setattr__).
+    ns.update({f"{v}_set": _slot_setter(cls, n) for v, n in zip(local, names, strict=True)})
+
+    def checks(reject: str) -> tuple[list[Inline], list[str]]:
+        inl = [f.inline(v, ns, reject) for f, v in zip(cls.FIELDS, local, strict=True)]
+        lines = [line for i in inl for line in i.lines]
+        floats = [x for i in inl for x in i.floats]
+        if floats:
+            ns["f32s"] = struct.Struct(f"<{len(floats)}f")
+            lines.append(f"{', '.join(floats)}, = f32s.unpack(f32s.pack({', '.join(floats)}))")
+        return inl, lines
+
+    inl, lines = checks("return checked_from_wire(cls, items)")
+    src = ["def from_wire(items):"]
+    if names:
+        src.append(f"    {', '.join(local)}, = items")
+    src += [f"    {line}" for line in lines]
+    src.append("    self = new(cls)")
+    src += [f"    {v}_set(self, {i.value})" for v, i in zip(local, inl, strict=True)]
+    src.append("    return self")
+
+    inl, lines = checks("return checked_post_init(self)")
+    src.append("def post_init(self):")
+    src += [f"    {v} = self.{n}" for v, n in zip(local, names, strict=True)]
+    src += [f"    {line}" for line in lines]
+    src += [f"    {v}_set(self, {i.value})" for v, i in zip(local, inl, strict=True) if not i.same]
+    src.append("    return None")
+
+    text = "\n".join(src) + "\n"
+    filename = f"<firmware_proto builders {cls.__name__}>"
+    linecache.cache[filename] = (len(text), None, text.splitlines(True), filename)
+    exec(compile(text, filename, "exec"), ns)  # source built from our own catalogue only
+    return ns["from_wire"], ns["post_init"]
 
 
 CATALOGUE: dict[int, type[Body]] = {}
@@ -193,6 +284,11 @@ def _register(type_id: int) -> Any:
         cls._NAMES = names
         cls._CHECKS = tuple((f.name, f.check) for f in cls.FIELDS)
         cls._GET = staticmethod(_getter(names))
+        from_wire, post_init = _compile_builders(cls)
+        cls._FROM_WIRE = staticmethod(from_wire)
+        # The dataclass __init__ looks __post_init__ up on each call, so this takes
+        # effect; setattr because mypy refuses assignment to a method.
+        setattr(cls, "__post_init__", post_init)  # noqa: B010
         CATALOGUE[type_id] = cls
         return cls
 
@@ -762,18 +858,27 @@ _TYPES: frozenset[type[Body]] = frozenset(CATALOGUE.values())
 _FLAGS: tuple[Flags, ...] = tuple(Flags(i) for i in range(256))
 
 
+_set_body, _set_seq, _set_src, _set_dst, _set_flags, _set_hops, _set_hop_limit = (
+    _slot_setter(Message, f.name) for f in dc_fields(Message)
+)
+
+
 def trusted_message(
     body: Body, seq: int, src: int, dst: int, flags: int, hops: int, hop_limit: int
 ) -> Message:
-    """Build a Message without re-checking header fields the struct unpack bounded already."""
+    """Build a Message without re-checking header fields the struct unpack bounded already.
+
+    Stores through the slot descriptors (see _compile_builders): this runs once per
+    decoded frame.
+    """
     m = _new(Message)
-    _setattr(m, "body", body)
-    _setattr(m, "seq", seq)
-    _setattr(m, "src", src)
-    _setattr(m, "dst", dst)
-    _setattr(m, "flags", _FLAGS[flags])
-    _setattr(m, "hops", hops)
-    _setattr(m, "hop_limit", hop_limit)
+    _set_body(m, body)
+    _set_seq(m, seq)
+    _set_src(m, src)
+    _set_dst(m, dst)
+    _set_flags(m, _FLAGS[flags])
+    _set_hops(m, hops)
+    _set_hop_limit(m, hop_limit)
     return m
 
 

@@ -54,7 +54,8 @@ import numpy as np
 import numpy.typing as npt
 
 from firmware_proto.session import HostSession
-from sim.physics import ObjectKind, ObjectSpec, Surface25D, SurfacePhysics, object_spec
+from sim.physics import ObjectKind, ObjectSpec, SurfacePhysics, object_spec
+from sim.physics.backends import PHYSICS_BACKENDS, backend_available, make_physics
 from sim.tracking import GroundTruthTracker
 from sim.virtual_array import VirtualArray, VirtualArrayConfig
 from tilenet.control import Controller, ControllerConfig, StepResult
@@ -82,9 +83,6 @@ PoseSource = Callable[[], FloatArray]
 Point = tuple[float, float]
 CycleKind = Literal["tiles", "material"]
 T = TypeVar("T")
-
-#: Physics backends :func:`run_closed_loop` can build.
-PHYSICS_BACKENDS: tuple[str, ...] = ("25d",)
 
 
 class _FellOff(Exception):
@@ -271,10 +269,22 @@ class SimRunSpec:
         """Check the spec; returns the array's partition. Raises :class:`ClosedLoopError`."""
         if self.physics not in PHYSICS_BACKENDS:
             raise ClosedLoopError("physics", f"one of {', '.join(PHYSICS_BACKENDS)}", self.physics)
+        if not backend_available(self.physics):
+            raise ClosedLoopError(
+                "physics",
+                f"an installed backend (for {self.physics!r}: pip install 'tilenet[mujoco]')",
+                self.physics,
+            )
         if not self.targets:
             raise ClosedLoopError("targets", "at least one target (x, y) mm", self.targets)
         if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
             raise ClosedLoopError("timeout_s", "a time > 0 s", self.timeout_s)
+        if not (math.isfinite(self.pose_rate_hz) and 0 < self.pose_rate_hz <= 1 / self.physics_dt):
+            raise ClosedLoopError(
+                "pose_rate_hz",
+                f"a rate in (0, {1 / self.physics_dt:g}] Hz (at most one update per physics step)",
+                self.pose_rate_hz,
+            )
         object_spec(self.object)
         part = RegionPartition(self.geometry())
         x0, x1, y0, y1 = part.outline
@@ -446,9 +456,8 @@ def cycle_targets(partition: RegionPartition, kind: CycleKind, cycles: int) -> l
 
 
 def _build_physics(spec: SimRunSpec, geom: ArrayGeometry) -> SurfacePhysics:
-    if spec.physics == "25d":
-        return Surface25D(geom, seed=spec.seed)
-    raise ClosedLoopError("physics", f"one of {', '.join(PHYSICS_BACKENDS)}", spec.physics)
+    """The backend ``spec.physics`` names (:func:`sim.physics.backends.make_physics`)."""
+    return make_physics(spec.physics, geom, seed=spec.seed)
 
 
 async def run_closed_loop(

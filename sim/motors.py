@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -112,6 +113,9 @@ _ALL = slice(None)
 # Banks up to this size integrate on Python floats (see SimMotors._advance_scalar).
 _SCALAR_MAX_MOTORS = 12
 
+_TWO_PI = 2 * math.pi
+_TRUE3 = (True, True, True)
+
 
 def _zero_torque(now: float, q: FloatArray, w: FloatArray) -> FloatArray:
     return np.zeros_like(q)
@@ -120,9 +124,26 @@ def _zero_torque(now: float, q: FloatArray, w: FloatArray) -> FloatArray:
 class SimMotors:
     """A bank of ``n`` simulated motors integrated together in virtual time.
 
-    One bank can serve every tile of a virtual array (each tile's
-    :class:`SimMotorDriver` owns a slice), which keeps the per-substep cost
-    a few numpy operations regardless of the number of tiles.
+    One bank serves every tile of a virtual array (each tile's
+    :class:`SimMotorDriver` owns a slice), so the cost per substep is a fixed
+    number of numpy operations on the whole bank, whatever the number of
+    tiles — never a Python call per tile.
+
+    The per-tile work of a setpoint tick is deferred to the bank, too: a
+    driver's :meth:`SimMotorDriver.command` only stores the joint-frame target
+    (a few list writes); the bank converts every stored command to the
+    controller's shaft frame in one vectorised step just before it next
+    integrates (or before anything reads or changes the state it depends on).
+    The bank's state does not change between a command and that conversion,
+    so the result is the same, bit for bit, as converting at once. Likewise
+    the encoder readings through each driver's calibration are computed for
+    the whole bank once per integrated interval and handed out as slices.
+
+    State arrays (``q``, ``w``, ``target_shaft``, ``velocity_ff``,
+    ``integral``, ``energised``, ``encoder_offset``, ``encoder_direction``)
+    are live: read them, or write into them in place between calls (each
+    access first applies the stored commands, so the order of operations is
+    kept).
     """
 
     def __init__(
@@ -143,19 +164,33 @@ class SimMotors:
         self.external_torque: ExternalTorque = external_torque or _zero_torque
         self._t0 = float(start_time)
         self._steps = 0
-        self.q = self._vector("start_angles", start_angles, 0.0)
-        self.w = np.zeros(n)
-        self.encoder_offset = np.mod(self._vector("encoder_offset", encoder_offset, 0.0), 2 * np.pi)
-        self.encoder_direction = self._vector("encoder_direction", encoder_direction, 1.0)
-        if not np.all(np.isin(self.encoder_direction, (-1.0, 1.0))):
+        self._q = self._vector("start_angles", start_angles, 0.0)
+        self._w = np.zeros(n)
+        self._offset = np.mod(self._vector("encoder_offset", encoder_offset, 0.0), 2 * np.pi)
+        self._direction = self._vector("encoder_direction", encoder_direction, 1.0)
+        if not np.all(np.isin(self._direction, (-1.0, 1.0))):
             raise ValueError(
-                f"SimMotors.encoder_direction: expected ±1, got {self.encoder_direction.tolist()}"
+                f"SimMotors.encoder_direction: expected ±1, got {self._direction.tolist()}"
             )
-        self.target_shaft = self.shaft_measured()
-        self.velocity_ff = np.zeros(n)
-        self.integral = np.zeros(n)
-        self.energised = np.zeros(n, dtype=bool)
+        self._target = self.shaft_measured()
+        self._ff = np.zeros(n)
+        self._integral = np.zeros(n)
+        self._energised = np.zeros(n, dtype=bool)
         self.last_torque = np.zeros(n)
+        # Joint-frame calibration of each motor (its driver's), for the batched
+        # command conversion and readings: joint = dir·(raw − zero), wrapped.
+        self._cal_zero = np.zeros(n)
+        self._cal_dir = np.ones(n)
+        # Stored commands (joint frame) not yet converted to the shaft frame.
+        self._cmd_theta: list[float] = [0.0] * n
+        self._cmd_ff: list[float] = [0.0] * n
+        self._cmd_on: list[bool] = [False] * n
+        self._n_cmd = 0
+        # Measured joint angles of every motor at the current step (None: stale).
+        self._joints: FloatArray | None = None
+        # The last ``now`` advance() saw: the drivers of a bank all call with the
+        # same now in a tick, and only the first needs to work it out.
+        self._last_now = math.nan
 
     def _vector(self, name: str, value: ArrayLike | None, default: float) -> FloatArray:
         if value is None:
@@ -165,6 +200,62 @@ class SimMotors:
             raise ValueError(f"SimMotors.{name}: expected {self.n} finite values, got {value!r}")
         return arr.copy()
 
+    # --- live state (each access applies stored commands first) -----------------
+
+    def _touch(self) -> None:
+        """Before the state is read or written from outside: apply commands, drop caches."""
+        if self._n_cmd:
+            self._apply_commands()
+        self._joints = None
+
+    @property
+    def q(self) -> FloatArray:
+        """True joint angles, rad (live)."""
+        self._touch()
+        return self._q
+
+    @property
+    def w(self) -> FloatArray:
+        """True joint velocities, rad/s (live)."""
+        self._touch()
+        return self._w
+
+    @property
+    def encoder_offset(self) -> FloatArray:
+        """Hidden encoder mounting offset, rad (``shaft = offset + direction·q``)."""
+        self._touch()
+        return self._offset
+
+    @property
+    def encoder_direction(self) -> FloatArray:
+        """Hidden encoder mounting direction, ±1."""
+        self._touch()
+        return self._direction
+
+    @property
+    def target_shaft(self) -> FloatArray:
+        """Position targets, rad (multi-turn shaft frame)."""
+        self._touch()
+        return self._target
+
+    @property
+    def velocity_ff(self) -> FloatArray:
+        """Velocity feed-forward, rad/s (shaft frame)."""
+        self._touch()
+        return self._ff
+
+    @property
+    def integral(self) -> FloatArray:
+        """Velocity-loop integrator state, N·m."""
+        self._touch()
+        return self._integral
+
+    @property
+    def energised(self) -> NDArray[np.bool_]:
+        """Which motors are energised."""
+        self._touch()
+        return self._energised
+
     @property
     def time(self) -> float:
         """Virtual time the state is integrated to, s."""
@@ -172,7 +263,7 @@ class SimMotors:
 
     def shaft_true(self, index: slice = _ALL) -> FloatArray:
         """True multi-turn shaft angles, rad (encoder frame), of motors ``index``."""
-        return self.encoder_offset[index] + self.encoder_direction[index] * self.q[index]
+        return self._offset[index] + self._direction[index] * self._q[index]
 
     def counts_multiturn(self, index: slice = _ALL) -> NDArray[np.int64]:
         """Encoder counts including full turns (what SimpleFOC tracks)."""
@@ -186,48 +277,163 @@ class SimMotors:
         """AS5048A readings, 0..16383 per motor."""
         return np.mod(self.counts_multiturn(index), ENCODER_COUNTS_PER_REV)
 
+    # --- batched command conversion and readings ---------------------------------
+
+    def _apply_commands(self) -> None:
+        """Convert every stored command to the shaft frame, relative to the measured angle.
+
+        Elementwise the same arithmetic, in the same order, as converting each
+        command on floats when it arrives (so bit-identical results).
+        """
+        if self.n <= _SCALAR_MAX_MOTORS:
+            self._apply_commands_scalar()
+            return
+        on = np.array(self._cmd_on, dtype=bool)
+        theta = np.array(self._cmd_theta, dtype=np.float64)
+        ff = np.array(self._cmd_ff, dtype=np.float64)
+        self._cmd_on = [False] * self.n
+        self._n_cmd = 0
+        shaft = np.floor((self._offset + self._direction * self._q) / ENCODER_LSB) * ENCODER_LSB
+        cal_dir = self._cal_dir
+        # joint angle of the measured shaft (joint_from_raw, wrapped to [−π, π))
+        joint = (cal_dir * (shaft - self._cal_zero) + math.pi) % _TWO_PI - math.pi
+        target = shaft + cal_dir * (theta - joint)
+        shaft_ff = cal_dir * ff
+        if on.all():
+            self._target[:] = target
+            self._ff[:] = shaft_ff
+        else:
+            np.copyto(self._target, target, where=on)
+            np.copyto(self._ff, shaft_ff, where=on)
+
+    def _apply_commands_scalar(self) -> None:
+        """:meth:`_apply_commands` on Python floats, for small banks (numpy's overhead)."""
+        on, theta, ff = self._cmd_on, self._cmd_theta, self._cmd_ff
+        self._cmd_on = [False] * self.n
+        self._n_cmd = 0
+        q, off, d = self._q.tolist(), self._offset.tolist(), self._direction.tolist()
+        zero, cal_dir = self._cal_zero.tolist(), self._cal_dir.tolist()
+        target, shaft_ff = self._target.tolist(), self._ff.tolist()
+        lsb, pi, floor = ENCODER_LSB, math.pi, math.floor
+        for i in range(self.n):
+            if on[i]:
+                shaft = floor((off[i] + d[i] * q[i]) / lsb) * lsb
+                joint = (cal_dir[i] * (shaft - zero[i]) + pi) % _TWO_PI - pi
+                target[i] = shaft + cal_dir[i] * (theta[i] - joint)
+                shaft_ff[i] = cal_dir[i] * ff[i]
+        self._target[:] = target
+        self._ff[:] = shaft_ff
+
+    def _measure_joints(self) -> FloatArray:
+        """Every motor's encoder reading through its calibration, rad (cached per step).
+
+        Stored commands do not change a reading, so they stay stored.
+        """
+        if self.n <= _SCALAR_MAX_MOTORS:
+            q, off, d = self._q.tolist(), self._offset.tolist(), self._direction.tolist()
+            zero, cal_dir = self._cal_zero.tolist(), self._cal_dir.tolist()
+            lsb, pi, floor = ENCODER_LSB, math.pi, math.floor
+            out = []
+            for i in range(self.n):
+                raw = (floor((off[i] + d[i] * q[i]) / lsb) * lsb) % _TWO_PI
+                out.append((cal_dir[i] * (raw - zero[i]) + pi) % _TWO_PI - pi)
+            joints = np.array(out)
+        else:
+            shaft = np.floor((self._offset + self._direction * self._q) / ENCODER_LSB)
+            raw = (shaft * ENCODER_LSB) % _TWO_PI
+            joints = (self._cal_dir * (raw - self._cal_zero) + math.pi) % _TWO_PI - math.pi
+        joints.setflags(write=False)
+        self._joints = joints
+        return joints
+
+    def _set_calibration(self, index: slice, zero: FloatArray, direction: FloatArray) -> None:
+        """Install a driver's calibration for motors ``index`` (after its earlier commands)."""
+        self._touch()
+        self._cal_zero[index] = zero
+        self._cal_dir[index] = direction
+
+    # --- integration ---------------------------------------------------------------
+
     def advance(self, now: float) -> None:
         """Integrate to the last substep boundary at or before ``now`` (s)."""
+        if now == self._last_now:
+            return
+        self._last_now = now
         p = self.params
         dt = p.substep
         n_target = math.floor((now - self._t0) / dt + 1e-9)
         if n_target <= self._steps:
             return
+        if self._n_cmd:
+            self._apply_commands()
+        self._joints = None
         if self.n <= _SCALAR_MAX_MOTORS:
             self._advance_scalar(n_target)
             return
+        self._advance_vector(n_target)
+
+    def _advance_vector(self, n_target: int) -> None:
+        """:meth:`advance` for a bank: a fixed set of in-place numpy operations per substep."""
+        p = self.params
+        dt = p.substep
         lsb = ENCODER_LSB
+        n = self.n
         ext = None if self.external_torque is _zero_torque else self.external_torque
-        all_on = bool(np.all(self.energised))
-        off = ~self.energised
-        offset, direction = self.encoder_offset, self.encoder_direction
-        q, w, integral = self.q, self.w, self.integral
-        target, ff = self.target_shaft, self.velocity_ff
+        all_on = bool(self._energised.all())
+        off = ~self._energised
+        offset, direction = self._offset, self._direction
+        q, w, integral = self._q, self._w, self._integral
+        target, ff = self._target, self._ff
         gain_dt = dt / p.inertia
         tlim, vlim = p.torque_limit, p.velocity_limit
-        tau = self.last_torque
-        bw = p.setpoint_weight
+        ap, vp, vi_dt, damp, bw = p.angle_p, p.vel_p, p.vel_i * dt, p.damping, p.setpoint_weight
+        # Scratch buffers, per call (not per substep); tau is handed out as last_torque.
+        shaft = np.empty(n)
+        w_set = np.empty(n)
+        w_now = np.empty(n)
+        tmp = np.empty(n)
+        tau = np.empty(n)
+        mul, add, sub = np.multiply, np.add, np.subtract
+        floor, vmax, vmin = np.floor, np.maximum, np.minimum
         for step in range(self._steps, n_target):
-            shaft_meas = np.floor((offset + direction * q) / lsb) * lsb
-            # The controller works on the sensor's angle, so in the shaft frame.
-            w_set = p.angle_p * (target - shaft_meas) + ff
-            np.clip(w_set, -vlim, vlim, out=w_set)
-            w_now = direction * w
-            err = w_set - w_now
-            integral += (p.vel_i * dt) * err
-            np.clip(integral, -tlim, tlim, out=integral)
-            tau = p.vel_p * (bw * w_set - w_now) + integral
-            np.clip(tau, -tlim, tlim, out=tau)
+            # The controller works on the sensor's angle, so in the shaft frame:
+            # shaft_meas = floor((offset + direction·q) / lsb)·lsb
+            mul(direction, q, out=shaft)
+            add(offset, shaft, out=shaft)
+            shaft /= lsb
+            floor(shaft, out=shaft)
+            shaft *= lsb
+            # w_set = clip(angle_p·(target − shaft_meas) + ff, ±vlim)
+            sub(target, shaft, out=w_set)
+            w_set *= ap
+            w_set += ff
+            vmin(vmax(w_set, -vlim, out=w_set), vlim, out=w_set)
+            mul(direction, w, out=w_now)
+            # integral = clip(integral + vel_i·dt·(w_set − w_now), ±tlim)
+            sub(w_set, w_now, out=tmp)
+            tmp *= vi_dt
+            integral += tmp
+            vmin(vmax(integral, -tlim, out=integral), tlim, out=integral)
+            # tau = clip(vel_p·(b·w_set − w_now) + integral, ±tlim)
+            mul(w_set, bw, out=tau)
+            tau -= w_now
+            tau *= vp
+            tau += integral
+            vmin(vmax(tau, -tlim, out=tau), tlim, out=tau)
             if not all_on:
                 tau[off] = 0.0
                 integral[off] = 0.0
             tau *= direction
-            acc = tau - p.damping * w
+            # w += (tau − damping·w + tau_ext)·dt/J ; q += w·dt
+            mul(damp, w, out=tmp)
+            sub(tau, tmp, out=tmp)
             if ext is not None:
                 t = self._t0 + step * dt
-                acc += np.asarray(ext(t, q, w), dtype=np.float64)
-            w += acc * gain_dt
-            q += w * dt
+                tmp += np.asarray(ext(t, q, w), dtype=np.float64)
+            tmp *= gain_dt
+            w += tmp
+            mul(w, dt, out=tmp)
+            q += tmp
         self.last_torque = tau
         self._steps = n_target
 
@@ -246,22 +452,22 @@ class SimMotors:
         ap, vp, vi_dt, damp = p.angle_p, p.vel_p, p.vel_i * dt, p.damping
         bw = p.setpoint_weight
         n = self.n
-        q = self.q.tolist()
-        w = self.w.tolist()
-        integral = self.integral.tolist()
-        target = self.target_shaft.tolist()
-        ff = self.velocity_ff.tolist()
-        offset = self.encoder_offset.tolist()
-        direction = self.encoder_direction.tolist()
-        on = self.energised.tolist()
+        q = self._q.tolist()
+        w = self._w.tolist()
+        integral = self._integral.tolist()
+        target = self._target.tolist()
+        ff = self._ff.tolist()
+        offset = self._offset.tolist()
+        direction = self._direction.tolist()
+        on = self._energised.tolist()
         tau = self.last_torque.tolist()
         tau_ext = [0.0] * n
         floor = math.floor
         for step in range(self._steps, n_target):
             if ext is not None:
-                self.q[:] = q
-                self.w[:] = w
-                tau_ext = np.asarray(ext(self._t0 + step * dt, self.q, self.w), float).tolist()
+                self._q[:] = q
+                self._w[:] = w
+                tau_ext = np.asarray(ext(self._t0 + step * dt, self._q, self._w), float).tolist()
             for i in range(n):
                 d = direction[i]
                 shaft_meas = floor((offset[i] + d * q[i]) / lsb) * lsb
@@ -277,53 +483,56 @@ class SimMotors:
                 tau[i] = t_i
                 w[i] += (t_i - damp * w[i] + tau_ext[i]) * gain_dt
                 q[i] += w[i] * dt
-        self.q[:] = q
-        self.w[:] = w
-        self.integral[:] = integral
+        self._q[:] = q
+        self._w[:] = w
+        self._integral[:] = integral
         self.last_torque = np.array(tau)
         self._steps = n_target
+
+    # --- commands ------------------------------------------------------------------
 
     def set_target(
         self, index: slice, shaft_target: FloatArray, shaft_velocity_ff: FloatArray
     ) -> None:
         """Position target (rad, multi-turn shaft frame) and velocity feed-forward (rad/s)."""
-        self.target_shaft[index] = shaft_target
-        self.velocity_ff[index] = shaft_velocity_ff
+        self._touch()
+        self._target[index] = shaft_target
+        self._ff[index] = shaft_velocity_ff
 
     def set_energised(self, index: slice, on: bool) -> None:
         """Enable or disable the motors in ``index``; energising holds the measured angle."""
+        self._touch()
         if on:
-            newly = ~self.energised[index]
+            newly = ~self._energised[index]
             meas = self.shaft_measured(index)
-            tgt = self.target_shaft[index]
+            tgt = self._target[index]
             tgt[newly] = meas[newly]
-            self.target_shaft[index] = tgt
-            ff = self.velocity_ff[index]
+            self._target[index] = tgt
+            ff = self._ff[index]
             ff[newly] = 0.0
-            self.velocity_ff[index] = ff
-        self.energised[index] = on
+            self._ff[index] = ff
+        self._energised[index] = on
         if not on:
-            self.integral[index] = 0.0
+            self._integral[index] = 0.0
 
 
 class SimMotorDriver:
     """Three motors of a :class:`SimMotors` bank behind the ``MotorDriver`` protocol.
 
     ``first`` selects motors ``first .. first+2`` of ``bank`` (a new private
-    3-motor bank when ``bank`` is ``None``). Angles in and out are joint
-    angles under ``calibration`` (rad); ``Calibration.identity()`` is raw mode,
-    where they are raw encoder angles.
+    3-motor bank when ``bank`` is ``None``); the drivers of one bank must own
+    disjoint slices. Angles in and out are joint angles under ``calibration``
+    (rad); ``Calibration.identity()`` is raw mode, where they are raw encoder
+    angles.
 
     Commands are converted to the controller's multi-turn shaft frame
     *relative to the measured angle*, so a zero offset near the 0/2π seam
-    never turns into a full revolution.
-
-    For many tiles give every driver a slice of one bank: the first driver to
-    call with a new ``now`` integrates all motors (one vectorised step per
-    substep), the others find the bank already there. Measured on a loaded
-    2-core machine: ~15–30 µs per tile-tick (setpoint tick + command + read)
-    with 1024 tiles on one bank, against ~40–115 µs with a private 3-motor
-    bank per tile.
+    never turns into a full revolution. The conversion is batched by the bank
+    (see :class:`SimMotors`): :meth:`command` validates, checks the motors
+    are energised and stores the target; the first driver to call with a new
+    ``now`` makes the bank convert every stored command and integrate all
+    motors. :meth:`read_angles` returns a read-only (3,) slice of the bank's
+    readings for the current step.
     """
 
     def __init__(
@@ -332,12 +541,26 @@ class SimMotorDriver:
         first: int = 0,
         calibration: Calibration | None = None,
     ) -> None:
-        self.bank = bank if bank is not None else SimMotors(3)
-        if not 0 <= first <= self.bank.n - 3:
-            raise ValueError(f"SimMotorDriver: expected first in 0..{self.bank.n - 3}, got {first}")
+        self._bank = bank if bank is not None else SimMotors(3)
+        if not 0 <= first <= self._bank.n - 3:
+            raise ValueError(
+                f"SimMotorDriver: expected first in 0..{self._bank.n - 3}, got {first}"
+            )
         self._first = first
         self._idx = slice(first, first + 3)
         self.set_calibration(calibration or Calibration.identity())
+
+    @property
+    def bank(self) -> SimMotors:
+        return self._bank
+
+    @bank.setter
+    def bank(self, bank: SimMotors) -> None:
+        """Move this driver's slice to another bank (its calibration goes with it)."""
+        if not 0 <= self._first <= bank.n - 3:
+            raise ValueError(f"SimMotorDriver: bank of {bank.n} motors has no slice {self._idx}")
+        self._bank = bank
+        self._install_calibration()
 
     @property
     def calibration(self) -> Calibration:
@@ -347,77 +570,82 @@ class SimMotorDriver:
         self._cal = cal
         self._zero_f = [float(z) for z in cal.zero_offset]
         self._dir_f = [float(d) for d in cal.direction]
+        self._install_calibration()
+
+    def _install_calibration(self) -> None:
+        self._bank._set_calibration(
+            self._idx, np.array(self._zero_f, dtype=np.float64), np.array(self._dir_f)
+        )
 
     @property
     def energised(self) -> bool:
-        return bool(np.all(self.bank.energised[self._idx]))
+        return bool(np.all(self._bank._energised[self._idx]))
 
     def energise(self, on: bool, now: float) -> None:
-        self.bank.advance(now)
-        self.bank.set_energised(self._idx, on)
+        self._bank.advance(now)
+        self._bank.set_energised(self._idx, on)
 
     def _measured_shaft(self) -> list[float]:
         """Quantised multi-turn shaft angles of this driver's motors (the bank's formula)."""
-        bank, i0 = self.bank, self._first
-        q = bank.q
-        off = bank.encoder_offset
-        d = bank.encoder_direction
+        bank, i0 = self._bank, self._first
+        q = bank._q
+        off = bank._offset
+        d = bank._direction
         lsb = ENCODER_LSB
         floor = math.floor
-        # Same arithmetic as SimMotors.shaft_measured, on floats: this runs every tick.
         return [floor((off[i] + d[i] * q[i]) / lsb) * lsb for i in range(i0, i0 + 3)]
 
     def command(self, theta: FloatArray, velocity_ff: FloatArray, now: float) -> None:
+        # Plain floats (tolist) for the checks: this runs every tick of every tile.
+        th: Any = theta.tolist() if type(theta) is np.ndarray else theta
+        vf: Any = velocity_ff.tolist() if type(velocity_ff) is np.ndarray else velocity_ff
         try:
-            t0, t1, t2 = (float(x) for x in theta)
-            f0, f1, f2 = (float(x) for x in velocity_ff)
+            t0, t1, t2 = th
+            f0, f1, f2 = vf
+            finite = math.isfinite(t0 + t1 + t2 + f0 + f1 + f2)
         except (TypeError, ValueError):
             raise MotorDriverError(
                 f"command expects theta and velocity_ff of shape (3,), "
                 f"got {np.shape(theta)} and {np.shape(velocity_ff)}"
             ) from None
-        if not math.isfinite(t0 + t1 + t2 + f0 + f1 + f2):
+        if not finite:
             raise MotorDriverError(
                 f"command expects finite values, got theta={[t0, t1, t2]}, "
                 f"velocity_ff={[f0, f1, f2]}"
             )
-        bank = self.bank
-        bank.advance(now)
-        if not bank.energised[self._idx].all():
+        bank = self._bank
+        if now != bank._last_now:
+            bank.advance(now)
+        i0 = self._first
+        on = bank._energised
+        if not (on[i0] and on[i0 + 1] and on[i0 + 2]):
             return
-        shaft = self._measured_shaft()
-        zero, dirs = self._zero_f, self._dir_f
-        two_pi = 2 * math.pi
-        targets = []
-        for i, th in enumerate((t0, t1, t2)):
-            # joint angle of the measured shaft (joint_from_raw on the single-turn value)
-            joint = (dirs[i] * (shaft[i] - zero[i]) + math.pi) % two_pi - math.pi
-            targets.append(shaft[i] + dirs[i] * (th - joint))
-        bank.target_shaft[self._idx] = targets
-        bank.velocity_ff[self._idx] = [dirs[0] * f0, dirs[1] * f1, dirs[2] * f2]
+        i3 = i0 + 3
+        bank._cmd_theta[i0:i3] = (float(t0), float(t1), float(t2))
+        bank._cmd_ff[i0:i3] = (float(f0), float(f1), float(f2))
+        bank._cmd_on[i0:i3] = _TRUE3
+        bank._n_cmd += 1
 
     def read_counts(self, now: float) -> NDArray[np.int64]:
         """Encoder counts 0..16383 of the three motors."""
-        self.bank.advance(now)
-        return self.bank.counts(self._idx)
+        self._bank.advance(now)
+        return self._bank.counts(self._idx)
 
     def read_raw_angles(self, now: float) -> FloatArray:
-        self.bank.advance(now)
-        two_pi = 2 * math.pi
-        return np.array([x % two_pi for x in self._measured_shaft()])
+        self._bank.advance(now)
+        return np.array([x % _TWO_PI for x in self._measured_shaft()])
 
     def read_angles(self, now: float) -> FloatArray:
-        self.bank.advance(now)
-        zero, dirs = self._zero_f, self._dir_f
-        two_pi = 2 * math.pi
-        # the single-turn reading, then joint_from_raw, on floats
-        out = []
-        for i, x in enumerate(self._measured_shaft()):
-            raw = x % two_pi
-            out.append((dirs[i] * (raw - zero[i]) + math.pi) % two_pi - math.pi)
-        return np.array(out)
+        """Measured joint angles (3,) rad, read-only: the encoders through the calibration."""
+        bank = self._bank
+        if now != bank._last_now:
+            bank.advance(now)
+        joints = bank._joints
+        if joints is None:
+            joints = bank._measure_joints()
+        return joints[self._idx]
 
     def true_angles(self, now: float) -> FloatArray:
         """Unquantised joint angles of the simulated legs (rad), for tests and physics."""
-        self.bank.advance(now)
-        return self.bank.q[self._idx].copy()
+        self._bank.advance(now)
+        return self._bank._q[self._idx].copy()

@@ -21,7 +21,9 @@ from the tile-agent engineer and its API (``VirtualArray(rows, cols, config)``,
   ``motors.external_torque`` and reads :meth:`VirtualArray.joint_angles` /
   :meth:`VirtualArray.poses` (arrays of shape (rows, cols, 3));
 * one :class:`tilenet.agent.TileAgent` per present tile, run under the array's
-  own ``asyncio.TaskGroup`` while the array is entered (``async with``).
+  own ``asyncio.TaskGroup`` while the array is entered (``async with``), their
+  setpoint loops ticked by one :class:`tilenet.agent.ticker.SharedTicker`
+  (``config.shared_ticker``, default on; each agent's own timer otherwise).
 
 Missing tiles (``config.missing``) have no agent; their cables exist but the
 bus node is dead from the start (a neighbour's port is connected to silence).
@@ -133,9 +135,12 @@ class VirtualArrayConfig:
     the motor model. ``record_setpoints``: keep every setpoint each driver
     receives (:attr:`VirtualArray.setpoint_log`; costs memory, for tests).
     ``shared_ticker``: tick every agent's setpoint loop from one
-    :class:`tilenet.agent.ticker.SharedTicker` (one wake-up per period for the
-    whole array: cheaper, but every tile ticks in phase, unlike hardware whose
-    tiles' loops run on independent phases; default off).
+    :class:`tilenet.agent.ticker.SharedTicker` (default on: one wake-up per
+    period for the whole array instead of one timer per tile). The tiles tick
+    in phase either way — they all boot at the same loop time — except a tile
+    restarted with :meth:`VirtualArray.restart`, which joins the array's phase
+    under the shared ticker and keeps its own boot phase without it. Hardware
+    tiles run on independent phases; turn it off to model a restart's phase.
     """
 
     array: ArrayGeometry = field(default_factory=ArrayGeometry)
@@ -154,7 +159,7 @@ class VirtualArrayConfig:
     neutral: tuple[float, float, float] = (0.0, 0.0, 90.0)
     motor_params: MotorParams | None = None
     record_setpoints: bool = False
-    shared_ticker: bool = False
+    shared_ticker: bool = True
 
 
 #: One recorded setpoint: (loop time s, θ1, θ2, θ3 rad).
@@ -476,14 +481,23 @@ def _direction_between(a: Coord, b: Coord) -> Port:
 # ---------------------------------------------------------------------- running
 
 
-def run_virtual(main: Callable[[], Coroutine[Any, Any, T]], *, start: float = 0.0) -> T:
+def run_virtual(
+    main: Callable[[], Coroutine[Any, Any, T]], *, start: float = 0.0, noop_cycles: int = 1
+) -> T:
     """Run ``main()`` to completion on a fresh ``looptime`` loop (virtual time from ``start`` s).
 
     Sleeps cost no wall time: the clock jumps to the next timer whenever the loop
     is idle, so a virtual array runs as fast as its CPU work allows and is
     deterministic for a seed. Real I/O (pseudo-terminals) does not mix with it.
+
+    ``noop_cycles``: empty loop iterations looptime spins before each clock jump
+    (its default is 42, for I/O or threads that may still deliver). Nothing
+    outside the loop feeds a virtual array — the bus is in-process — so when no
+    handle is ready only a timer can make one ready, and one spin gives the same
+    run, bit for bit; the 41 spins saved were ~1/3 of an idle 8×8 array's CPU.
+    Pass 42 when ``main`` waits on threads or real file descriptors.
     """
-    loop = looptime.new_event_loop(start=start)
+    loop = looptime.new_event_loop(start=start, noop_cycles=noop_cycles)
     try:
         return loop.run_until_complete(main())
     finally:

@@ -5,6 +5,7 @@ agents, bus, coordinator and physics."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 
 import numpy as np
@@ -17,9 +18,11 @@ from sim.closed_loop import (
     _FellOff,
     _only_fell_off,
     cycle_targets,
+    run_closed_loop,
+    run_virtual_fast,
     simulate,
 )
-from sim.physics import ObjectKind, Surface25D
+from sim.physics import ObjectKind, ObjectState, Surface25D
 from sim.tracking import GroundTruthTracker
 from tilenet.geometry import ArrayGeometry
 from tilenet.regions import RegionId, RegionPartition
@@ -163,7 +166,7 @@ def test_spec_validation_names_what_is_wrong() -> None:
     assert exc.value.field == "target"
     assert "x in [-205.5, 205.5]" in str(exc.value)
     with pytest.raises(ClosedLoopError) as exc:
-        SimRunSpec(physics="mujoco").validate()
+        SimRunSpec(physics="bullet").validate()
     assert exc.value.field == "physics"
     with pytest.raises(ClosedLoopError):
         SimRunSpec(targets=()).validate()
@@ -183,7 +186,14 @@ def test_fell_off_is_found_inside_task_group_wrapping() -> None:
 
 def test_closed_loop_moves_the_puck_to_the_next_tile() -> None:
     """Real agents, bus, coordinator (over the wire protocol) and physics, in virtual time."""
-    spec = SimRunSpec(object=ObjectKind.PUCK, start=T00, targets=(T01,), timeout_s=20.0, seed=3)
+    spec = SimRunSpec(
+        object=ObjectKind.PUCK,
+        start=T00,
+        targets=(T01,),
+        timeout_s=20.0,
+        seed=3,
+        phi_meaning="polar",  # the paper's reading: its 25° entries saturate
+    )
     result = simulate(spec)
     assert result.reached, result.legs
     assert result.path == [
@@ -205,3 +215,26 @@ def test_closed_loop_moves_the_puck_to_the_next_tile() -> None:
     kinds = [e["new"] for e in result.events if e.get("event") == "phase"]
     assert kinds[-1] == "REACHED"
     assert result.to_dict()["legs"][0]["reached"] is True
+
+
+class FallsAt(Surface25D):
+    """The 2.5D surface, except that the object is reported off it from ``t_fall`` s."""
+
+    def __init__(self, t_fall: float) -> None:
+        super().__init__(GEOM, seed=0)
+        self.t_fall = t_fall
+
+    def object_state(self) -> ObjectState:
+        st = super().object_state()
+        return dataclasses.replace(st, on_array=False) if st.time >= self.t_fall else st
+
+
+def test_an_object_that_leaves_the_surface_ends_the_run_at_once() -> None:
+    # The controller's static regions cannot tell; the simulator must stop the leg
+    # instead of letting the coordinator push on until the timeout.
+    spec = SimRunSpec(object=ObjectKind.PUCK, start=T00, targets=(T11, T10), timeout_s=30.0)
+    result = run_virtual_fast(lambda: run_closed_loop(spec, physics=FallsAt(2.0)))
+    assert not result.reached
+    assert [leg.phase for leg in result.legs] == ["FELL_OFF"]  # the second leg never starts
+    assert "fell off the surface" in result.legs[0].reason
+    assert 2.0 <= result.time_s < 2.5

@@ -69,9 +69,15 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
         ("sim://1x1", "accept_bad_crc", {"framing.bad_crc"}),
         ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
-        # On a grid with cycles this variant floods unicast frames back and forth up to
-        # the hop limit, which the virtual array cannot simulate quickly; a line shows it.
         ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),
+        # On a grid with cycles the echoes also come back around the loop (each tile
+        # echoes a frame once): the detour of link_cut shows them too, and only the
+        # forwarding cases may fail (the stream case counts distinct frames).
+        (
+            "sim://2x2",
+            "forward_to_arrival_port",
+            {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"},
+        ),
     ],
 )
 def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected: set[str]) -> None:
@@ -89,6 +95,10 @@ def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected
         ("accept_bad_crc", {"framing.bad_crc"}),
         ("execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("never_latch_heartbeat", {"states.heartbeat_loss"}),
+        (
+            "forward_to_arrival_port",
+            {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"},
+        ),
     ],
 )
 def test_each_faulty_agent_fails_its_case_on_4x4(fault: str, expected: set[str]) -> None:

@@ -10,6 +10,7 @@ import pytest
 
 from tilenet.control import CommandKind, Controller, ControllerConfig, Phase
 from tilenet.geometry import ArrayGeometry
+from tilenet.pose_table import default_pose_table
 from tilenet.regions import RegionId, RegionPartition
 from tilenet.tracking import TrackingState, TrackSample
 from tilenet.transitions import TransitionPoseMap
@@ -27,7 +28,8 @@ def moving_commands(
 ) -> dict[tuple[RegionId, RegionId], np.ndarray]:
     """Step the track; collect the MOVING command poses per (region, next region)."""
     part = RegionPartition(ArrayGeometry(rows=rows, cols=cols))
-    ctl = Controller(part, target, ControllerConfig(centre_on_tiles=False))
+    # The paper's table as written (φ = polar angle of O_E).
+    ctl = Controller(part, target, ControllerConfig(centre_on_tiles=False, phi_meaning="polar"))
     seen: dict[tuple[RegionId, RegionId], np.ndarray] = {}
     for start, end, xy in track:
         for k in range(round((end - start) / DT)):
@@ -80,7 +82,7 @@ def test_2x2_tile_strip_tile_uses_the_paper_table() -> None:
 
 def test_2x2_matches_the_symmetry_map_for_every_step_of_a_route() -> None:
     part = RegionPartition(ArrayGeometry(rows=2, cols=2))
-    pose_map = TransitionPoseMap(part)
+    pose_map = TransitionPoseMap(part, default_pose_table().with_phi_meaning("polar"))
     seen = moving_commands(
         2,
         2,

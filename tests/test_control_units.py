@@ -125,7 +125,11 @@ def test_defaults_are_the_papers() -> None:
         5.0,
     )
     assert (cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz) == (10.0, 10.0)
-    assert cfg.load_table().phi_meaning == "polar"
+    # The shipped table reads φ as plate tilt (chosen from docs/results.md).
+    assert cfg.load_table().phi_meaning == "plate_tilt"
+    # Centring can tilt a plate past the sliders' friction angle (19.3°): 0.20 rad
+    # of polar angle is 22.9° of plate tilt under the mirror model.
+    assert cfg.centring.phi_max_rad == pytest.approx(0.20)
 
 
 def test_load_config_with_table_relative_to_file(tmp_path: Path) -> None:

@@ -61,7 +61,10 @@ async def run_once(
         async with HostSession(va.host, retry=DEFAULT_RETRY) as session:
             client = ArrayClient(session, grid=(2, 2))
             async with ReplayTracker(track(segments), speed=1.0) as tracker:
-                ctl = Controller(RegionPartition(geom), target, config)
+                # The paper's table as written (φ = polar angle; 25° saturates).
+                ctl = Controller(
+                    RegionPartition(geom), target, config or ControllerConfig(phi_meaning="polar")
+                )
                 coord: Coordinator | None = None
 
                 async def hook(res: StepResult) -> None:
@@ -212,7 +215,7 @@ async def test_tile_behind_a_dead_one_comes_back_when_routing_heals() -> None:
 
 
 async def test_refuse_policy_sends_nothing_that_overstretches() -> None:
-    config = ControllerConfig(material_policy="refuse")
+    config = ControllerConfig(material_policy="refuse", phi_meaning="polar")
     # A margin tighter than the default 0.45, under which the mirrored strip→tile set
     # (44 % stretch) would pass.
     outcome, lines, _ = await run_once(

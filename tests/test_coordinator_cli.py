@@ -95,7 +95,9 @@ def test_dry_run_against_the_pty_bridged_virtual_array(
     assert plan["path"][-1] == "TILE(1,1)"
     assert len(plan["transitions"]) == len(plan["path"]) - 1
     first = plan["transitions"][0]
-    assert first["saturated"] == [[0, 0]]  # the table's 25° is out of reach
+    # The shipped table reads φ as plate tilt: 25° of tilt is 12.5° of polar angle,
+    # in reach, so nothing is saturated (under "polar" the NW tile would be).
+    assert first["saturated"] == []
     # Nothing moved and no watchdog was armed: every tile idle at the neutral pose.
     states = asyncio.run(_tile_states(served_array))
     for mode, pose in states.values():
@@ -108,7 +110,7 @@ def test_dry_run_flags_what_the_tiles_would_refuse(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cfg = tmp_path / "warn.toml"
-    cfg.write_text('material_policy = "warn"\n')
+    cfg.write_text('material_policy = "warn"\nphi_meaning = "polar"\n')
     code = main(
         [
             "run",

@@ -39,7 +39,7 @@ def test_point_to_point_run_writes_outcome_record_and_figure(
     assert rc == 0
     assert printed["reached"] is True
     assert printed["path"] == ["TILE(0,0)", "INTER_TILE((0,0),(0,1))", "TILE(0,1)"]
-    assert printed["spec"]["phi_meaning"] == "polar"
+    assert printed["spec"]["phi_meaning"] == "plate_tilt"
     record = json.loads((out / "run.json").read_text())
     assert record["reached"] is True
     assert len(record["trajectory"]) > 20
@@ -62,6 +62,7 @@ def test_point_to_point_run_writes_outcome_record_and_figure(
         (["--target", "abc"], "expected X,Y"),
         (["--target", "0,130.5", "--timeout", "0"], "--timeout must be > 0"),
         (["--target", "0,130.5", "--object", "brick"], "invalid choice"),
+        (["--target", "0,130.5", "--pose-rate", "5000"], "at most one update per physics step"),
         (["--cycle", "material", "--array", "1x3"], "at least a 2×2"),
     ],
 )

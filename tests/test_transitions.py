@@ -33,6 +33,8 @@ ROLE_TILE = {Role.NW: (0, 0), Role.NE: (0, 1), Role.SW: (1, 0), Role.SE: (1, 1)}
 
 
 def mapper(rows: int = 2, cols: int = 2, **kw: object) -> TransitionPoseMap:
+    """A pose map over the paper's table as written (φ = polar angle of O_E)."""
+    kw.setdefault("table", default_pose_table().with_phi_meaning("polar"))
     return TransitionPoseMap(RegionPartition(ArrayGeometry(rows=rows, cols=cols)), **kw)  # type: ignore[arg-type]
 
 
@@ -73,7 +75,7 @@ CANONICAL = {
 @pytest.mark.parametrize("transition", list(Transition))
 def test_k0_reproduces_the_paper_table(transition: Transition) -> None:
     m = mapper()
-    table = default_pose_table()
+    table = default_pose_table().with_phi_meaning("polar")
     poses = m.poses(*CANONICAL[transition])
     assert poses.transition == transition
     assert poses.symmetry == Symmetry(0, False)
@@ -82,6 +84,14 @@ def test_k0_reproduces_the_paper_table(transition: Transition) -> None:
         expected = table.polar_pose(transition, role)
         got = poses.pose(*tile)
         assert got == pytest.approx(expected), (role, got, expected)
+
+
+def test_shipped_table_reads_phi_as_plate_tilt() -> None:
+    # The shipped default (chosen from the closed-loop results): under the mirror
+    # model the polar angle sent is half the table's φ.
+    m = TransitionPoseMap(RegionPartition(ArrayGeometry()))
+    p = m.poses(C(0, 0), N_STRIP)
+    assert p.pose(1, 0) == pytest.approx((225 * DEG, 7.5 * DEG, 90.0))
 
 
 def test_paper_values_in_degrees_for_k0() -> None:

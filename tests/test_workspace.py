@@ -228,7 +228,8 @@ def test_pulling_taut_curves() -> None:
 
 
 def _saturated_row(transition: Transition, tile: TileGeometry) -> np.ndarray:
-    table = default_pose_table()
+    # The table as the paper wrote it: φ is the polar angle, the 25° entries saturate.
+    table = default_pose_table().with_phi_meaning("polar")
     poses = np.zeros((2, 2, 3))
     for role, rc in ROLE_TILES.items():
         s = saturate_pose(*table.polar_pose(transition, role, tile.plate_model), tile)
@@ -254,7 +255,7 @@ def _worst_strain_all_orientations(arr: ArrayGeometry) -> tuple[float, str, np.n
     does not bound the strain the controller will command.
     """
     part = RegionPartition(arr)
-    pose_map = TransitionPoseMap(part)
+    pose_map = TransitionPoseMap(part, default_pose_table().with_phi_meaning("polar"))
     zero = arr.model_copy(update={"strain_margin": 0.0})
     worst, where, worst_poses = 0.0, "", np.zeros((arr.rows, arr.cols, 3))
     for region in part.regions():

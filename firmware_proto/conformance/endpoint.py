@@ -25,12 +25,12 @@ from typing import Any
 from firmware_proto import messages as m
 from firmware_proto.addresses import LOCAL, UNASSIGNED, tile_address
 from firmware_proto.conformance.topology import Topology, manhattan
-from firmware_proto.enums import Capability, ConfigKey
+from firmware_proto.enums import Capability, ConfigKey, NackCode
 from firmware_proto.header import Flags
 from firmware_proto.link.base import Link
 from firmware_proto.link.registry import open_link, scheme_of
 from firmware_proto.messages import ENCODER_COUNTS
-from firmware_proto.session import HostSession, ReplyTimeout, RetryPolicy, SessionError
+from firmware_proto.session import HostSession, Nacked, ReplyTimeout, RetryPolicy, SessionError
 
 __all__ = [
     "COUNT_RAD",
@@ -343,13 +343,18 @@ class Endpoint:
         disabled, self._disabled = self._disabled, []
         # Farthest from the root first, reached by the detour the host used while the
         # link was down. Its Ack may be lost: re-enabled, it routes the Ack over the
-        # link whose near end is still disabled. Re-enabling is judged below, by link_up.
+        # link whose near end is still disabled. A forwarder may also refuse it
+        # NO_ROUTE while the destination gets it anyway (an endpoint that sends frames
+        # back where they came from does that). Re-enabling is judged below, by link_up.
         order = sorted(disabled, key=lambda tp: -manhattan(self.root, tp[0]))
         for i, (tile, port) in enumerate(order):
             try:
                 await session.command(m.LinkDisable(port, disabled=False), dst=tile)
             except ReplyTimeout:
                 if i == len(order) - 1:
+                    raise
+            except Nacked as exc:
+                if exc.reply.src == tile or exc.code not in _FORWARDER_CODES:
                     raise
         for tile, port in disabled:
             await self._wait_link_up(tile, port)
@@ -369,6 +374,9 @@ class Endpoint:
         self._dirty.clear()
         session.drain_unsolicited()
 
+
+#: Nack codes a forwarder on the way (not the destination) sends.
+_FORWARDER_CODES = frozenset({NackCode.NO_ROUTE, NackCode.HOP_LIMIT})
 
 _MOTION_TYPES = frozenset(
     {

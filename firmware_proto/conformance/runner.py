@@ -192,7 +192,9 @@ def new_event_loop(options: SuiteOptions) -> asyncio.AbstractEventLoop:
             import looptime
         except ImportError:  # pragma: no cover - looptime is a declared dependency
             return asyncio.new_event_loop()
-        loop: asyncio.AbstractEventLoop = looptime.new_event_loop(start=0)
+        # One idle loop cycle per clock jump (looptime's default is 42): nothing
+        # outside the loop feeds a sim:// endpoint, and the suite runs ~2× faster.
+        loop: asyncio.AbstractEventLoop = looptime.new_event_loop(start=0, noop_cycles=1)
         return loop
     return asyncio.new_event_loop()
 

@@ -11,6 +11,12 @@ of a 32×32 array is one wake-up and 1024 plain calls.
 An agent attaches only while its setpoint period equals the ticker's; when a
 SetConfig changes its rate it detaches and runs its own loop (see
 :meth:`tilenet.agent.TileAgent.run`).
+
+Both clocks call a bound method by attribute lookup at every tick
+(``getattr(agent, "_tick")``), not the method object captured when attached,
+so an instance attribute that replaces it later (a test wrapping
+``agent._tick`` to record every setpoint) is what runs — on hardware-like
+own timers and under the shared ticker alike.
 """
 
 from __future__ import annotations
@@ -27,6 +33,31 @@ _log = structlog.get_logger("tilenet.agent")
 TickFn = Callable[[float], None]
 
 
+class _LateBound:
+    """``tick(now)`` resolved by attribute lookup on every call (see the module docstring).
+
+    A bound method ``obj.name`` is called as ``getattr(obj, name)(now)``; any other
+    callable is called as it is.
+    """
+
+    __slots__ = ("_fn", "_name", "_obj")
+
+    def __init__(self, tick: TickFn) -> None:
+        obj = getattr(tick, "__self__", None)
+        name = getattr(tick, "__name__", None)
+        bound = obj is not None and name is not None and getattr(obj, name, None) == tick
+        self._obj: object | None = obj if bound else None
+        self._name: str = name if bound and name is not None else ""
+        self._fn: TickFn = tick
+
+    def resolve(self) -> TickFn:
+        obj = self._obj
+        if obj is None:
+            return self._fn
+        fn: TickFn = getattr(obj, self._name)
+        return fn
+
+
 class SharedTicker:
     """Calls attached tick functions every ``period`` s of loop time."""
 
@@ -34,14 +65,15 @@ class SharedTicker:
         if not period > 0:
             raise ValueError(f"ticker period must be > 0 s, got {period}")
         self.period = period
-        self._ticks: dict[int, TickFn] = {}
+        self._ticks: dict[int, _LateBound] = {}
         #: Times a tick ran more than one period late and the schedule was re-anchored.
         self.overruns = 0
         #: Ticks whose function raised (logged; the other agents still tick).
         self.errors = 0
 
     def attach(self, key: int, tick: TickFn) -> None:
-        self._ticks[key] = tick
+        """Tick ``tick`` (a bound method is looked up on its object at every tick)."""
+        self._ticks[key] = _LateBound(tick)
 
     def detach(self, key: int) -> None:
         self._ticks.pop(key, None)
@@ -66,7 +98,7 @@ class SharedTicker:
             now = loop.time()
             for tick in list(self._ticks.values()):
                 try:
-                    tick(now)
+                    tick.resolve()(now)
                 except Exception as exc:  # one tile's bug must not stop the others
                     self.errors += 1
                     _log.error("tick_failed", error=repr(exc))
@@ -87,7 +119,7 @@ class DeadlineTimer:
         if not period > 0:
             raise ValueError(f"timer period must be > 0 s, got {period}")
         self.period = period
-        self._tick = tick
+        self._tick = _LateBound(tick)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._handle: asyncio.TimerHandle | None = None
         self._t0 = 0.0
@@ -131,7 +163,7 @@ class DeadlineTimer:
             self.overruns += 1
             self._t0, self._k = now, 0
         try:
-            self._tick(now)
+            self._tick.resolve()(now)
         except Exception as exc:  # logged and counted; the next tick still comes
             self.errors += 1
             _log.error("tick_failed", t=now, error=repr(exc))

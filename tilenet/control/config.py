@@ -62,13 +62,16 @@ class CentringGains(_Model):
     """
 
     kp_rad_per_mm: float = Field(0.004, ge=0)
-    ki_rad_per_mm_s: float = Field(0.001, ge=0)
-    kd_rad_s_per_mm: float = Field(0.002, ge=0)
-    #: Largest φ the PID may ask for (rad). 0.15 rad ≈ 8.6° is inside the
-    #: workspace at r = 90 mm for every δ (the limit there is ≈ 15.7°).
-    phi_max_rad: float = Field(0.15, gt=0, le=math.pi / 2)
+    ki_rad_per_mm_s: float = Field(0.004, ge=0)
+    kd_rad_s_per_mm: float = Field(0.004, ge=0)
+    #: Largest φ the PID may ask for (rad, polar angle of O_E). 0.20 rad is a plate
+    #: tilt of 22.9° under the mirror model — just past the friction angle of a
+    #: slider on the PVC film (atan 0.35 = 19.3°); 0.15 (17.2° of tilt) never moved a
+    #: sticking cube in simulation (docs/results.md). Inside the workspace at
+    #: r = 90 mm for every δ (the radially symmetric limit there is 0.273 rad).
+    phi_max_rad: float = Field(0.20, gt=0, le=math.pi / 2)
     #: Bound on |∫e dt| (mm·s): anti-windup.
-    integral_limit_mm_s: float = Field(50.0, gt=0)
+    integral_limit_mm_s: float = Field(100.0, gt=0)
     #: Inside this distance (mm) the plate is laid flat: no tilt, no integration.
     deadband_mm: float = Field(3.0, ge=0)
     #: r (mm) of the tilting tile while centring or positioning.

@@ -1,6 +1,7 @@
 """The coordinator runtime: tracker + controller + array, per tick.
 
-Modules: ``runtime`` (:class:`Coordinator`, :class:`RunOutcome`), ``recording``
+Modules: ``runtime`` (:class:`Coordinator`, :class:`RunOutcome`), ``links``
+(link liveness from NeighbourReports: :func:`link_verdicts`), ``recording``
 (:class:`RunRecorder`, JSON lines), ``dry_run`` (plan and validate without
 moving: :func:`validate_route`, :func:`dry_run`).
 """
@@ -12,6 +13,7 @@ from tilenet.coordinator.dry_run import (
     dry_run,
     validate_route,
 )
+from tilenet.coordinator.links import GridLink, link_poll_period_s, link_verdicts
 from tilenet.coordinator.recording import (
     RUN_FORMAT,
     McapRecorder,
@@ -27,6 +29,7 @@ __all__ = [
     "RUN_FORMAT",
     "Coordinator",
     "DryRunReport",
+    "GridLink",
     "McapRecorder",
     "PlanReport",
     "Recorder",
@@ -35,6 +38,8 @@ __all__ = [
     "SendReport",
     "TransitionCheck",
     "dry_run",
+    "link_poll_period_s",
+    "link_verdicts",
     "open_recorder",
     "read_mcap_run",
     "read_run",

@@ -759,10 +759,9 @@ class Coordinator:
         """Read every live tile's NeighbourReport once and update :attr:`dead_links`.
 
         A link either reporting end says is down is added (logged ``link_dead``,
-        its strip blocked at the next tick); a dead link every reporting end says
-        is up again is removed (``link_alive``). Silent tiles count as missed
-        requests (:attr:`runtime.dead_after <tilenet.control.RuntimeConfig>`).
-        Returns the verdicts (True = usable) of the links reported.
+        its strip blocked at the next tick); a dead link both ends say is up again
+        is removed (``link_alive``). A silent tile is not judged here (the state
+        poll does that). Returns the verdicts (True = usable) of the links reported.
         """
         reports: dict[TileIndex, m.NeighbourReport] = {}
 
@@ -770,8 +769,10 @@ class Coordinator:
             try:
                 reports[t] = await self.client.neighbours(t)
             except ReplyTimeout:
-                if t not in self.dead:
-                    self._missed(t)
+                # Liveness is the state poll's to judge: while a cut link is not yet
+                # declared down (link_timeout), frames routed over it are lost, and
+                # counting these misses too would give up on tiles that are fine.
+                pass
             except Nacked as exc:
                 _log.warning("neighbours_refused", tile=list(t), code=exc.code.name)
 

@@ -20,7 +20,12 @@ _WINDOW_S = 2.0
 
 
 def _reports_from(frames: list[m.Message], tile: int) -> int:
-    return sum(1 for f in frames if f.src == tile and isinstance(f.body, m.StateReport))
+    """Distinct StateReports ``tile`` sent: copies of one frame (same seq) count once.
+
+    The rate is the tile's; a frame reaching the host twice is a forwarding fault,
+    judged by the forwarding cases, not a faster stream.
+    """
+    return len({f.seq for f in frames if f.src == tile and isinstance(f.body, m.StateReport)})
 
 
 @case(
