@@ -11,7 +11,7 @@ import pytest
 
 from sim.closed_loop import SimRunSpec, cycle_targets, simulate
 from sim.physics import ObjectKind
-from tilenet.control import ControllerConfig, load_controller_config
+from tilenet.control import CentringGains, ControllerConfig, load_controller_config
 from tilenet.geometry import ArrayGeometry
 from tilenet.regions import RegionPartition
 
@@ -19,6 +19,10 @@ pytestmark = pytest.mark.slow
 
 SIM_CONFIG = load_controller_config(Path(__file__).parents[1] / "docs" / "sim_controller.toml")
 CUBE_TARGET = (150.5, -110.5)
+
+
+def test_default_gains_are_the_sim_gains() -> None:
+    assert ControllerConfig().centring == SIM_CONFIG.centring
 
 
 @pytest.mark.parametrize("start", [(-130.5, 130.5), (-110.0, -150.0)])
@@ -40,13 +44,17 @@ def test_cube_reaches_the_papers_target_with_the_sim_gains(start: tuple[float, f
     assert result.saturated == 0  # plate_tilt: every table entry is in reach
 
 
-def test_default_gains_cannot_break_a_sticking_cube_loose() -> None:
-    # φ_max 0.15 rad → plate tilt 17.2° < the friction angle 19.3° (docs/results.md).
+def test_untuned_gains_cannot_break_a_sticking_cube_loose() -> None:
+    # The controller's first gains: φ_max 0.15 rad → plate tilt 17.2° < the friction
+    # angle 19.3° (docs/results.md); the defaults now have φ_max 0.20.
+    untuned = CentringGains(
+        phi_max_rad=0.15, ki_rad_per_mm_s=0.001, kd_rad_s_per_mm=0.002, integral_limit_mm_s=50.0
+    )
     spec = SimRunSpec(
         object=ObjectKind.CUBE,
         start=(130.5, 130.5),
         targets=(CUBE_TARGET,),
-        controller=ControllerConfig(),
+        controller=ControllerConfig(centring=untuned),
         phi_meaning="plate_tilt",
         timeout_s=25.0,
     )
