@@ -18,12 +18,11 @@ import argparse
 import asyncio
 import re
 import sys
-import urllib.parse
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 
 from apps.cli import UsageError
-from firmware_proto.link import LinkError, scheme_of
+from firmware_proto.link import LinkError, scheme_of, split_realtime
 from firmware_proto.session import Nacked, RetryPolicy, SessionError
 from tilenet.host import ArrayClient
 
@@ -125,24 +124,6 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
 def _sim_grid(url: str) -> tuple[int, int] | None:
     match = re.match(r"^sim://(\d+)[xX](\d+)", url, flags=re.IGNORECASE)
     return (int(match.group(1)), int(match.group(2))) if match else None
-
-
-def split_realtime(url: str) -> tuple[str, bool]:
-    """(URL without our ``realtime`` option, whether to run on the wall clock).
-
-    ``sim://`` runs in virtual time unless ``?realtime=1``; every other URL is real.
-    """
-    if scheme_of(url) != "sim":
-        return url, True
-    parts = urllib.parse.urlsplit(url)
-    kept: list[tuple[str, str]] = []
-    realtime = False
-    for key, value in urllib.parse.parse_qsl(parts.query, keep_blank_values=True):
-        if key == "realtime":
-            realtime = value.strip().lower() in ("1", "true", "yes", "on")
-        else:
-            kept.append((key, value))
-    return urllib.parse.urlunsplit(parts._replace(query=urllib.parse.urlencode(kept))), realtime
 
 
 @asynccontextmanager

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim.closed_loop import SimRunSpec, cycle_targets, simulate
+from sim.closed_loop import CycleKind, SimRunSpec, cycle_targets, simulate
 from sim.physics import ObjectKind
 from sim.physics.backends import PHYSICS_BACKENDS, backend_available
 from tilenet.control import CentringGains, ControllerConfig, load_controller_config
@@ -121,6 +121,17 @@ TASKS = (
 MEANINGS = ("polar", "plate_tilt")
 
 
+# The cyclic tasks on the 2×2 array: (task, object, waypoints, controller,
+# timeout s, task label). Waypoints are tile centres ("tiles", the flat
+# controller) or tiles and the material between them ("material").
+CYCLE_TASKS: tuple[tuple[str, ObjectKind, CycleKind, ControllerConfig, float, str], ...] = (
+    ("puck-cycle", ObjectKind.PUCK, "tiles", SIM_CONFIG, 200.0, "tile-to-tile"),
+    ("puck-material-cycle", ObjectKind.PUCK, "material", ROLLING_CONFIG, 150.0, "material"),
+    ("sphere-tile-cycle", ObjectKind.SPHERE, "tiles", SIM_CONFIG, 200.0, "tile-to-tile"),
+    ("sphere-cycle", ObjectKind.SPHERE, "material", ROLLING_CONFIG, 150.0, "material"),
+)
+
+
 @dataclass(frozen=True)
 class Job:
     task: str
@@ -135,70 +146,24 @@ def jobs(tasks: Sequence[str], meanings: Sequence[str], *, quick: bool) -> list[
     out: list[Job] = []
     for meaning in meanings:
         pm: Any = meaning
-        if "puck-cycle" in tasks:
-            targets = tuple(cycle_targets(part2, "tiles", 3))
+        for task, kind, region_kind, cfg, timeout_s, label in CYCLE_TASKS:
+            if task not in tasks:
+                continue
+            targets = tuple(cycle_targets(part2, region_kind, 3))
             for seed in seeds:
                 spec = SimRunSpec(
-                    object=ObjectKind.PUCK,
+                    object=kind,
                     start=targets[-1],
                     targets=targets,
                     seed=seed,
                     phi_meaning=pm,
-                    controller=SIM_CONFIG,
-                    timeout_s=200.0,
-                    task="tile-to-tile cycle ×3",
+                    controller=cfg,
+                    timeout_s=timeout_s,
+                    task=f"{label} cycle ×3",
                     noise_mm=NOISE_MM,
                     latency_s=LATENCY_S,
                 )
-                out.append(Job("puck-cycle", f"seed {seed}", spec))
-        if "puck-material-cycle" in tasks:
-            targets = tuple(cycle_targets(part2, "material", 3))
-            for seed in seeds:
-                spec = SimRunSpec(
-                    object=ObjectKind.PUCK,
-                    start=targets[-1],
-                    targets=targets,
-                    seed=seed,
-                    phi_meaning=pm,
-                    controller=ROLLING_CONFIG,
-                    timeout_s=150.0,
-                    task="material cycle ×3",
-                    noise_mm=NOISE_MM,
-                    latency_s=LATENCY_S,
-                )
-                out.append(Job("puck-material-cycle", f"seed {seed}", spec))
-        if "sphere-tile-cycle" in tasks:
-            targets = tuple(cycle_targets(part2, "tiles", 3))
-            for seed in seeds:
-                spec = SimRunSpec(
-                    object=ObjectKind.SPHERE,
-                    start=targets[-1],
-                    targets=targets,
-                    seed=seed,
-                    phi_meaning=pm,
-                    controller=SIM_CONFIG,
-                    timeout_s=200.0,
-                    task="tile-to-tile cycle ×3",
-                    noise_mm=NOISE_MM,
-                    latency_s=LATENCY_S,
-                )
-                out.append(Job("sphere-tile-cycle", f"seed {seed}", spec))
-        if "sphere-cycle" in tasks:
-            targets = tuple(cycle_targets(part2, "material", 3))
-            for seed in seeds:
-                spec = SimRunSpec(
-                    object=ObjectKind.SPHERE,
-                    start=targets[-1],
-                    targets=targets,
-                    seed=seed,
-                    phi_meaning=pm,
-                    controller=ROLLING_CONFIG,
-                    timeout_s=150.0,
-                    task="material cycle ×3",
-                    noise_mm=NOISE_MM,
-                    latency_s=LATENCY_S,
-                )
-                out.append(Job("sphere-cycle", f"seed {seed}", spec))
+                out.append(Job(task, f"seed {seed}", spec))
         for task, kind, target, starts, rows, cfg in (
             ("cube", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS, 2, SIM_CONFIG),
             ("tetrahedron", ObjectKind.TETRAHEDRON, TETRA_TARGET, TETRA_STARTS, 2, SIM_CONFIG),

@@ -17,7 +17,6 @@ import asyncio
 import contextlib
 import math
 import re
-import urllib.parse
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,7 +27,7 @@ from firmware_proto.conformance.topology import Topology, manhattan
 from firmware_proto.enums import Capability, ConfigKey, NackCode
 from firmware_proto.header import Flags
 from firmware_proto.link.base import Link
-from firmware_proto.link.registry import open_link, scheme_of
+from firmware_proto.link.registry import open_link, scheme_of, split_realtime
 from firmware_proto.messages import ENCODER_COUNTS
 from firmware_proto.session import HostSession, Nacked, ReplyTimeout, RetryPolicy, SessionError
 
@@ -72,27 +71,6 @@ LinkOpener = Callable[[], Awaitable[Link]]
 
 class EndpointSetupError(Exception):
     """The endpoint could not be brought to a state the cases can start from."""
-
-
-def split_realtime(url: str) -> tuple[str, bool]:
-    """Remove the suite's own ``realtime`` query option from a ``sim://`` URL.
-
-    Returns (url for the link registry, realtime). ``sim://`` endpoints run in
-    virtual time unless ``?realtime=1``; every other URL is a real device in real time.
-    """
-    if scheme_of(url) != "sim":
-        return url, True
-    parts = urllib.parse.urlsplit(url)
-    query = urllib.parse.parse_qsl(parts.query, keep_blank_values=True)
-    realtime = False
-    kept: list[tuple[str, str]] = []
-    for key, value in query:
-        if key == "realtime":
-            realtime = value.strip().lower() in ("1", "true", "yes", "on")
-        else:
-            kept.append((key, value))
-    clean = urllib.parse.urlunsplit(parts._replace(query=urllib.parse.urlencode(kept)))
-    return clean, realtime
 
 
 def _grid_of_sim_url(url: str) -> tuple[int, int] | None:

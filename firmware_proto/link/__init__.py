@@ -21,6 +21,7 @@ from firmware_proto.link.registry import (
     open_link,
     register_scheme,
     scheme_of,
+    split_realtime,
 )
 from firmware_proto.link.serial_link import SerialLink, open_serial_link, parse_serial_url
 
@@ -47,5 +48,6 @@ __all__ = [
     "parse_serial_url",
     "register_scheme",
     "scheme_of",
+    "split_realtime",
     "usb_serial_number_locator",
 ]

@@ -17,6 +17,7 @@ An unknown scheme raises :class:`~firmware_proto.link.base.UnknownLinkScheme` (a
 from __future__ import annotations
 
 import re
+import urllib.parse
 from collections.abc import Awaitable, Callable
 from importlib import metadata
 from typing import Any, cast
@@ -32,6 +33,7 @@ __all__ = [
     "open_link",
     "register_scheme",
     "scheme_of",
+    "split_realtime",
 ]
 
 ENTRY_POINT_GROUP = "firmware_proto.links"
@@ -48,6 +50,26 @@ def scheme_of(url: str) -> str | None:
     """The URL's scheme in lower case, or None for a plain device path."""
     match = _SCHEME.match(url)
     return match.group(1).lower() if match else None
+
+
+def split_realtime(url: str) -> tuple[str, bool]:
+    """(URL without the ``realtime`` query option, whether to run on the wall clock).
+
+    ``realtime`` is ours, not the link's: ``sim://`` endpoints run in virtual time
+    unless ``?realtime=1`` (or true/yes/on); every other URL is a real device in
+    real time and is returned unchanged.
+    """
+    if scheme_of(url) != "sim":
+        return url, True
+    parts = urllib.parse.urlsplit(url)
+    kept: list[tuple[str, str]] = []
+    realtime = False
+    for key, value in urllib.parse.parse_qsl(parts.query, keep_blank_values=True):
+        if key == "realtime":
+            realtime = value.strip().lower() in ("1", "true", "yes", "on")
+        else:
+            kept.append((key, value))
+    return urllib.parse.urlunsplit(parts._replace(query=urllib.parse.urlencode(kept))), realtime
 
 
 def register_scheme(name: str, factory: LinkFactory, *, replace: bool = False) -> None:

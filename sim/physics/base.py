@@ -15,6 +15,7 @@ measured in the array frame.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -32,6 +33,7 @@ __all__ = [
     "PoseArrayError",
     "StepError",
     "SurfacePhysics",
+    "placement_point",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -132,6 +134,16 @@ class SurfacePhysics(ABC):
     def height_at(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
         """Surface height z (mm) under plan-view points; NaN off the array."""
 
+    def _check_poses(self, poses: npt.ArrayLike) -> FloatArray:
+        """``poses`` as a finite (rows, cols, 3) float array; :class:`PoseArrayError` if not."""
+        expected = (self.array.rows, self.array.cols, 3)
+        arr = np.array(poses, dtype=np.float64)
+        if arr.shape != expected:
+            raise PoseArrayError(expected, arr.shape)
+        if not np.all(np.isfinite(arr)):
+            raise PoseArrayError(expected, arr.shape, "contains NaN or infinity")
+        return arr
+
     def run(self, duration: float, dt: float = 1e-3) -> ObjectState:
         """Step for ``duration`` seconds in steps of ``dt`` (poses held)."""
         if not (np.isfinite(dt) and dt > 0):
@@ -139,3 +151,20 @@ class SurfacePhysics(ABC):
         for _ in range(round(duration / dt)):
             self.step(dt)
         return self.object_state()
+
+
+def placement_point(
+    x: float, y: float, *, rng: np.random.Generator, jitter: float
+) -> tuple[float, float]:
+    """Where an object asked for at (x, y) mm lands: plus N(0, ``jitter``) mm per axis.
+
+    Draws from ``rng`` only when ``jitter`` > 0, so runs without jitter leave the
+    generator untouched. Raises :class:`PlacementError` for a non-finite point.
+    """
+    if jitter > 0:
+        x += float(rng.normal(0.0, jitter))
+        y += float(rng.normal(0.0, jitter))
+    x, y = float(x), float(y)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PlacementError(x, y, "coordinates must be finite")
+    return x, y

@@ -68,9 +68,9 @@ from sim.physics.base import (
     NoObjectError,
     ObjectState,
     PlacementError,
-    PoseArrayError,
     StepError,
     SurfacePhysics,
+    placement_point,
 )
 from sim.physics.objects import ObjectKind, ObjectSpec, object_spec
 from sim.physics.surface import SurfaceGeometry, SurfacePoint
@@ -177,12 +177,7 @@ class Surface25D(SurfacePhysics):
         self, kind: ObjectKind | str, x: float, y: float, *, spec: ObjectSpec | None = None
     ) -> ObjectState:
         spec = spec if spec is not None else object_spec(kind)
-        if self._jitter > 0:
-            x += float(self._rng.normal(0.0, self._jitter))
-            y += float(self._rng.normal(0.0, self._jitter))
-        x, y = float(x), float(y)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise PlacementError(x, y, "coordinates must be finite")
+        x, y = placement_point(x, y, rng=self._rng, jitter=self._jitter)
         if self._geom.locate_point(x, y) is None:
             raise PlacementError(x, y, "no surface there (outside the array outline)")
         self._spec = spec
@@ -352,15 +347,6 @@ class Surface25D(SurfacePhysics):
         z = sum(ring) / len(ring) if ring else hc
         self._patch = (x, y, z, gx, gy)
         return z, _normal(gx, gy)
-
-    def _check_poses(self, poses: npt.ArrayLike) -> FloatArray:
-        expected = (self.array.rows, self.array.cols, 3)
-        arr = np.array(poses, dtype=np.float64)
-        if arr.shape != expected:
-            raise PoseArrayError(expected, arr.shape)
-        if not np.all(np.isfinite(arr)):
-            raise PoseArrayError(expected, arr.shape, "contains NaN or infinity")
-        return arr
 
 
 Vec = tuple[float, float, float]

@@ -107,9 +107,9 @@ from sim.physics.base import (
     NoObjectError,
     ObjectState,
     PlacementError,
-    PoseArrayError,
     StepError,
     SurfacePhysics,
+    placement_point,
 )
 from sim.physics.objects import ObjectKind, ObjectSpec, object_spec
 from tilenet.frames import plate_corners_array
@@ -643,12 +643,7 @@ class MuJoCoSurface(SurfacePhysics):
         self, kind: ObjectKind | str, x: float, y: float, *, spec: ObjectSpec | None = None
     ) -> ObjectState:
         spec = spec if spec is not None else object_spec(kind)
-        if self._jitter > 0:
-            x += float(self._rng.normal(0.0, self._jitter))
-            y += float(self._rng.normal(0.0, self._jitter))
-        x, y = float(x), float(y)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise PlacementError(x, y, "coordinates must be finite")
+        x, y = placement_point(x, y, rng=self._rng, jitter=self._jitter)
         z = float(self.height_at(x, y))
         if math.isnan(z):
             raise PlacementError(x, y, "no surface there (outside the array outline)")
@@ -852,15 +847,6 @@ class MuJoCoSurface(SurfacePhysics):
         px += 0.3 * list(ObjectKind).index(kind)
         d.qpos[q : q + 7] = (px, py, pz, 1, 0, 0, 0)
         d.qvel[dv : dv + 6] = 0.0
-
-    def _check_poses(self, poses: npt.ArrayLike) -> FloatArray:
-        expected = (self.array.rows, self.array.cols, 3)
-        arr = np.array(poses, dtype=np.float64)
-        if arr.shape != expected:
-            raise PoseArrayError(expected, arr.shape)
-        if not np.all(np.isfinite(arr)):
-            raise PoseArrayError(expected, arr.shape, "contains NaN or infinity")
-        return arr
 
 
 def _cross3(a: FloatArray, b: FloatArray) -> FloatArray:

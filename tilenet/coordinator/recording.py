@@ -31,6 +31,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, Protocol, Self
 
+from tilenet.jsonlines import JsonLinesWriter
+
 __all__ = [
     "RUN_FORMAT",
     "McapRecorder",
@@ -63,46 +65,27 @@ class Recorder(Protocol):
     def close(self) -> None: ...
 
 
-class RunRecorder:
+def _record_json(kind: str, t: float | None, fields: dict[str, Any]) -> str:
+    """One record as compact JSON: ``kind`` first, then ``t`` (s) if given, then ``fields``."""
+    rec: dict[str, Any] = {"kind": kind}
+    if t is not None:
+        rec["t"] = t
+    rec.update(_clean(fields))
+    return json.dumps(rec, allow_nan=False, separators=(",", ":"))
+
+
+class RunRecorder(JsonLinesWriter):
     """Writes one JSON object per line; use as a context manager or call :meth:`close`."""
 
     def __init__(
         self, target: str | Path | IO[str], *, header: dict[str, Any] | None = None
     ) -> None:
-        if isinstance(target, str | Path):
-            self._file: IO[str] = open(target, "w", encoding="utf-8")  # noqa: SIM115
-            self._owns = True
-        else:
-            self._file = target
-            self._owns = False
-        self.lines = 0
+        super().__init__(target, flush_every=256)
         self.write("header", None, format=RUN_FORMAT, version=1, **(header or {}))
 
     def write(self, kind: str, t: float | None, **fields: Any) -> None:
         """One line of ``kind`` at loop time ``t`` (s) with ``fields``."""
-        rec: dict[str, Any] = {"kind": kind}
-        if t is not None:
-            rec["t"] = t
-        rec.update(_clean(fields))
-        self._file.write(json.dumps(rec, allow_nan=False, separators=(",", ":")) + "\n")
-        self.lines += 1
-        if self.lines % 256 == 0:
-            self._file.flush()
-
-    def close(self) -> None:
-        if self._file.closed:
-            return
-        self._file.flush()
-        if self._owns:
-            self._file.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
+        self._write_line(_record_json(kind, t, fields))
 
 
 def read_run(path: str | Path) -> list[dict[str, Any]]:
@@ -150,11 +133,7 @@ class McapRecorder:
             self._channels[kind] = channel
         if t is not None and math.isfinite(t):
             self._last_ns = max(0, round(t * 1e9))
-        rec: dict[str, Any] = {"kind": kind}
-        if t is not None:
-            rec["t"] = t
-        rec.update(_clean(fields))
-        data = json.dumps(rec, allow_nan=False, separators=(",", ":")).encode()
+        data = _record_json(kind, t, fields).encode()
         self._writer.add_message(
             channel, log_time=self._last_ns, data=data, publish_time=self._last_ns
         )

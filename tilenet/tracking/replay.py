@@ -25,9 +25,9 @@ import json
 import math
 from collections.abc import Coroutine, Iterator
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Self
+from typing import IO, Any
 
+from tilenet.jsonlines import JsonLinesWriter
 from tilenet.tracking.base import DEFAULT_TIMEOUT_S, ObjectTracker, TrackSample
 from tilenet.tracking.errors import RecordingFormatError, TrackerClosedError
 
@@ -67,11 +67,12 @@ def sample_to_json(sample: TrackSample) -> str:
     return json.dumps(rec, allow_nan=False, separators=(",", ":"))
 
 
-class TrackRecorder:
+class TrackRecorder(JsonLinesWriter):
     """Writes samples to a recording, one line each; flushes every ``flush_every`` lines.
 
     Use as a context manager or call :meth:`close`. ``write`` is synchronous (a
     line is ~120 bytes; at 240 Hz that is 30 kB/s, well within a buffered file).
+    The header line is not counted in :attr:`lines`.
     """
 
     def __init__(
@@ -81,37 +82,12 @@ class TrackRecorder:
         header: dict[str, Any] | None = None,
         flush_every: int = 64,
     ) -> None:
-        if isinstance(target, str | Path):
-            self._file: IO[str] = open(target, "w", encoding="utf-8")  # noqa: SIM115
-            self._owns = True
-        else:
-            self._file = target
-            self._owns = False
-        self._flush_every = flush_every
-        self.lines = 0
+        super().__init__(target, flush_every=flush_every)
         head = {"format": FORMAT_NAME, "version": FORMAT_VERSION, **(header or {})}
         self._file.write(json.dumps(head, allow_nan=False) + "\n")
 
     def write(self, sample: TrackSample) -> None:
-        self._file.write(sample_to_json(sample) + "\n")
-        self.lines += 1
-        if self.lines % self._flush_every == 0:
-            self._file.flush()
-
-    def close(self) -> None:
-        if self._file.closed:
-            return
-        self._file.flush()
-        if self._owns:
-            self._file.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
+        self._write_line(sample_to_json(sample))
 
 
 def _field_number(path: str, line: int, rec: dict[str, Any], key: str, *, null: bool) -> float:

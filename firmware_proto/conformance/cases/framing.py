@@ -10,6 +10,7 @@ from firmware_proto.codec import encode, pack_body
 from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
+from firmware_proto.conformance.expect import expect_frame_pong
 from firmware_proto.conformance.frames import bad_crc_frame, header_for, raw_frame
 from firmware_proto.constants import MAX_FRAME_WIRE_BYTES
 from firmware_proto.errors import ERROR_KINDS
@@ -19,17 +20,16 @@ _CRC = ERROR_KINDS.index("crc")
 _TOO_LONG = ERROR_KINDS.index("too_long")
 
 
-async def _pong(ep: Endpoint, message: m.Message, frame: bytes, rule: str) -> m.Pong:
-    reply = await ep.session.exchange_frame(
-        frame, seq=message.seq, dst=message.dst, request_type=m.Ping.TYPE, wait_s=1.0
+async def _require_counted(ep: Endpoint, kind: int, before: int, what: str) -> None:
+    """Require the root's ``decode_errors[kind]`` to have risen above ``before``."""
+    after = (await ep.state(ep.root)).decode_errors[kind]
+    require(
+        after >= before + 1,
+        clause("state.counters"),
+        what,
+        expected=f"≥ {before + 1}",
+        got=after,
     )
-    assert isinstance(message.body, m.Ping)
-    nonce = message.body.nonce
-    got = None if reply is None else reply.body
-    if not (isinstance(got, m.Pong) and got.nonce == nonce):
-        require(False, clause(rule), "reply to a valid Ping", expected=f"Pong({nonce})", got=got)
-    assert isinstance(got, m.Pong)
-    return got
 
 
 @case(
@@ -67,14 +67,7 @@ async def bad_crc(ep: Endpoint) -> None:
         wait_s=ep.options.quiet_s,
     )
     require(reply is None, rule, "reply to a bad-CRC frame", expected="none", got=reply)
-    after = (await ep.state(ep.root)).decode_errors[_CRC]
-    require(
-        after >= before + 1,
-        clause("state.counters"),
-        "crc error counter in StateReport.decode_errors",
-        expected=f"≥ {before + 1}",
-        got=after,
-    )
+    await _require_counted(ep, _CRC, before, "crc error counter in StateReport.decode_errors")
 
 
 @case(
@@ -87,7 +80,7 @@ async def garbage_then_valid(ep: Endpoint) -> None:
     errors_before = sum((await ep.state(ep.root)).decode_errors)
     garbage = bytes([0x55, 0xAA, 0x13, 0x11, 0xFF, 0x7E, 0x80]) * 6 + b"\x00"
     request = ep.session.make(m.Ping(0x6A4B_A6E0), dst=ep.root)
-    await _pong(ep, request, garbage + encode(request), "framing.resync")
+    await expect_frame_pong(ep, request, garbage + encode(request), "framing.resync")
     errors_after = sum((await ep.state(ep.root)).decode_errors)
     require(
         errors_after >= errors_before + 1,
@@ -110,7 +103,7 @@ async def split_writes(ep: Endpoint) -> None:
         await ep.session.send_raw(frame[i : i + 1])
         await asyncio.sleep(0.001)
     # The last byte (the delimiter) completes the frame; the reply is awaited from here.
-    await _pong(ep, request, frame[-1:], "framing")
+    await expect_frame_pong(ep, request, frame[-1:], "framing")
 
 
 @case(
@@ -139,12 +132,5 @@ async def oversized(ep: Endpoint) -> None:
     )
     require(reply is None, rule, "reply to an oversized frame", expected="none", got=reply)
     follow = ep.session.make(m.Ping(0x0BE5_12EE), dst=ep.root)
-    await _pong(ep, follow, encode(follow), "framing.max_frame")
-    after = (await ep.state(ep.root)).decode_errors[_TOO_LONG]
-    require(
-        after >= before + 1,
-        clause("state.counters"),
-        "too_long counter in StateReport.decode_errors",
-        expected=f"≥ {before + 1}",
-        got=after,
-    )
+    await expect_frame_pong(ep, follow, encode(follow), "framing.max_frame")
+    await _require_counted(ep, _TOO_LONG, before, "too_long counter in StateReport.decode_errors")

@@ -7,6 +7,7 @@ from firmware_proto.codec import pack_body
 from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
+from firmware_proto.conformance.expect import expect_frame_nack, require_nack
 from firmware_proto.conformance.frames import header_for, raw_frame, unknown_type_id
 from firmware_proto.enums import NackCode
 from firmware_proto.header import PROTOCOL_VERSION
@@ -64,19 +65,6 @@ async def info(ep: Endpoint) -> None:
         )
 
 
-async def _nack_for(
-    ep: Endpoint, frame: bytes, *, seq: int, request_type: int, rule: str, what: str
-) -> m.Nack:
-    reply = await ep.session.exchange_frame(
-        frame, seq=seq, dst=ep.root, request_type=request_type, wait_s=1.0
-    )
-    got = None if reply is None else reply.body
-    if not isinstance(got, m.Nack):
-        require(False, rule, what, expected="a Nack", got=got or "no reply")
-    assert isinstance(got, m.Nack)
-    return got
-
-
 @case(
     "header.version_mismatch",
     clause=clause("header.version"),
@@ -86,7 +74,7 @@ async def version_mismatch(ep: Endpoint) -> None:
     rule = clause("header.version")
     request = ep.session.make(m.Ping(0x7E55_0002), dst=ep.root)
     frame = raw_frame(header_for(request, version=PROTOCOL_VERSION + 1), pack_body(request.body))
-    nack = await _nack_for(
+    nack = await expect_frame_nack(
         ep,
         frame,
         seq=request.seq,
@@ -94,19 +82,12 @@ async def version_mismatch(ep: Endpoint) -> None:
         rule=rule,
         what="reply to a version-2 Ping",
     )
-    require(
-        nack.code == NackCode.VERSION_MISMATCH,
+    require_nack(
+        nack,
         rule,
-        "Nack.code",
-        expected="VERSION_MISMATCH",
-        got=nack.code.name,
-    )
-    require(
-        nack.detail == PROTOCOL_VERSION,
-        rule,
-        "Nack.detail (the tile's version)",
-        expected=PROTOCOL_VERSION,
-        got=nack.detail,
+        NackCode.VERSION_MISMATCH,
+        detail=PROTOCOL_VERSION,
+        detail_what="the tile's version",
     )
 
 
@@ -120,22 +101,16 @@ async def schema_mismatch(ep: Endpoint) -> None:
     request = ep.session.make(m.Ping(0x5C4E_0003), dst=ep.root)
     tag = m.SCHEMA_TAGS[m.Ping.TYPE] ^ 0x5A
     frame = raw_frame(header_for(request, schema=tag), pack_body(request.body))
-    nack = await _nack_for(
+    nack = await expect_frame_nack(
         ep, frame, seq=request.seq, request_type=m.Ping.TYPE, rule=rule, what="reply"
     )
-    require(
-        nack.code == NackCode.SCHEMA_MISMATCH,
+    require_nack(
+        nack,
         rule,
-        "Nack.code",
-        expected="SCHEMA_MISMATCH",
-        got=nack.code.name,
-    )
-    require(
-        nack.detail == SCHEMA_FINGERPRINT,
-        rule,
-        "Nack.detail (the tile's fingerprint)",
-        expected=f"0x{SCHEMA_FINGERPRINT:08x}",
-        got=f"0x{nack.detail:08x}",
+        NackCode.SCHEMA_MISMATCH,
+        detail=SCHEMA_FINGERPRINT,
+        detail_what="the tile's fingerprint",
+        show=lambda value: f"0x{value:08x}",
     )
 
 
@@ -149,7 +124,7 @@ async def unknown_type(ep: Endpoint) -> None:
     type_id = unknown_type_id()
     template = ep.session.make(m.Ping(0), dst=ep.root)
     frame = raw_frame(header_for(template, type=type_id, schema=0), b"\x90")
-    nack = await _nack_for(
+    nack = await expect_frame_nack(
         ep,
         frame,
         seq=template.seq,
@@ -157,13 +132,4 @@ async def unknown_type(ep: Endpoint) -> None:
         rule=rule,
         what=f"reply to type 0x{type_id:02x}",
     )
-    require(
-        nack.code == NackCode.UNKNOWN_TYPE,
-        rule,
-        "Nack.code",
-        expected="UNKNOWN_TYPE",
-        got=nack.code.name,
-    )
-    require(
-        nack.detail == type_id, rule, "Nack.detail (the type id)", expected=type_id, got=nack.detail
-    )
+    require_nack(nack, rule, NackCode.UNKNOWN_TYPE, detail=type_id, detail_what="the type id")

@@ -22,6 +22,7 @@ from firmware_proto.conformance.endpoint import (
     at_rest,
     joint_error,
 )
+from firmware_proto.conformance.expect import expect_nack
 from firmware_proto.conformance.profile import move_time_s
 from firmware_proto.conformance.topology import manhattan
 from firmware_proto.enums import Capability, ConfigKey, Fault, NackCode, TileMode
@@ -46,15 +47,6 @@ def _angle_diff(a: float, b: float) -> float:
 
 async def _limits(ep: Endpoint, tile: int) -> tuple[float, float]:
     return await ep.config(tile, ConfigKey.VEL_MAX), await ep.config(tile, ConfigKey.ACC_MAX)
-
-
-async def _expect_nack(ep: Endpoint, tile: int, body: m.Body, code: NackCode, rule: str) -> m.Nack:
-    reply = await ep.session.request(body, dst=tile)
-    got = reply.body
-    ok = isinstance(got, m.Nack) and got.code == code
-    require(ok, rule, f"reply to {body!r}", expected=f"Nack {code.name}", got=got)
-    assert isinstance(got, m.Nack)
-    return got
 
 
 def _pose_close(report: m.StateReport, pose: tuple[float, float, float]) -> bool:
@@ -139,7 +131,7 @@ async def unreachable(ep: Endpoint) -> None:
     tile = ep.root
     before = await ep.settle(tile)
     ep.touched(tile)
-    await _expect_nack(ep, tile, m.SetPose(*UNREACHABLE), NackCode.UNREACHABLE_POSE, rule)
+    await expect_nack(ep, tile, m.SetPose(*UNREACHABLE), NackCode.UNREACHABLE_POSE, rule)
     await ep.quiet()
     after = await ep.state(tile)
     require(
@@ -194,7 +186,7 @@ async def joint_limits(ep: Endpoint) -> None:
     for leg, theta in enumerate(
         ((hi + 0.05, mid, mid), (mid, lo - 0.05, mid), (mid, mid, hi + 0.5)), start=1
     ):
-        nack = await _expect_nack(ep, tile, m.SetJointAngles(theta), NackCode.JOINT_LIMIT, rule)
+        nack = await expect_nack(ep, tile, m.SetJointAngles(theta), NackCode.JOINT_LIMIT, rule)
         require(
             nack.detail == leg, rule, "Nack.detail (the leg index)", expected=leg, got=nack.detail
         )
@@ -257,7 +249,7 @@ async def emergency_stop(ep: Endpoint) -> None:
         expected=f"targets unchanged, |θ − θ_target| ≤ {REST_TOL_RAD:.2e} rad",
         got=f"target drift {drift:.2e} rad, error {joint_error(held):.2e} rad",
     )
-    await _expect_nack(ep, tile, m.SetPose(*NEUTRAL), NackCode.LATCHED, rule)
+    await expect_nack(ep, tile, m.SetPose(*NEUTRAL), NackCode.LATCHED, rule)
     await ep.command(tile, m.Resume())
     cleared = await ep.state(tile)
     require(
@@ -301,7 +293,7 @@ async def stage_commit(ep: Endpoint) -> None:
             got=f"moving={s.moving}, targets {s.joint_target}",
         )
     # Unicast Commit of a batch nobody staged is refused.
-    await _expect_nack(ep, ep.root, m.Commit(batch ^ 0x0100, 0), NackCode.NO_STAGED_MOVE, rule)
+    await expect_nack(ep, ep.root, m.Commit(batch ^ 0x0100, 0), NackCode.NO_STAGED_MOVE, rule)
     hops = max(manhattan(ep.root, t) for t in tiles)
     commit = m.Commit(batch, 0)
     delay_us = int(min_commit_delay_us(hops, len(encode(ep.session.make(commit, dst=0)))) + 10_000)

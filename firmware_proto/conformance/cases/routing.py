@@ -14,6 +14,7 @@ from firmware_proto.conformance.case import CaseSkipped, case, require
 from firmware_proto.conformance.cases.reliability import executed_per_read
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
+from firmware_proto.conformance.expect import expect_pong_from
 from firmware_proto.conformance.topology import manhattan
 from firmware_proto.enums import Capability
 
@@ -41,16 +42,9 @@ async def farthest(ep: Endpoint) -> None:
     distance = manhattan(ep.root, far)
     echoes = ep.session.stats.echoes
     request = ep.session.make(m.Ping(0xFA2_7E57), dst=far)
-    reply = await ep.session.exchange(request)
-    got = reply.body
-    require(
-        isinstance(got, m.Pong) and reply.src == far,
-        rule,
-        f"reply from the farthest tile {tile_coord(far)}",
-        expected="Pong",
-        got=f"{got!r} from 0x{reply.src:04x}",
+    got = await expect_pong_from(
+        ep, request, rule, f"reply from the farthest tile {tile_coord(far)}"
     )
-    assert isinstance(got, m.Pong)
     require(
         got.request_hops == distance,
         rule,
@@ -151,16 +145,9 @@ async def link_cut(ep: Endpoint) -> None:
     )
     for target, least in ((hop, 3), (far, manhattan(root, far))):
         request = ep.session.make(m.Ping(0xC07 + target), dst=target)
-        reply = await ep.session.exchange(request)
-        got = reply.body
-        require(
-            isinstance(got, m.Pong) and reply.src == target,
-            rule,
-            f"Ping to {tile_coord(target)} around the cut link",
-            expected="Pong",
-            got=f"{got!r} from 0x{reply.src:04x}",
+        got = await expect_pong_from(
+            ep, request, rule, f"Ping to {tile_coord(target)} around the cut link"
         )
-        assert isinstance(got, m.Pong)
         require(
             got.request_hops >= least,
             rule,

@@ -8,6 +8,7 @@ from firmware_proto import messages as m
 from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import NEUTRAL, Endpoint
+from firmware_proto.conformance.expect import expect_nack
 from firmware_proto.enums import ConfigKey, Fault, NackCode, TileMode
 
 
@@ -65,14 +66,13 @@ async def heartbeat_loss(ep: Endpoint) -> None:
             expected="still WATCHDOG_LATCHED",
             got=f"{s.mode.name}, {Fault(s.faults)!r}",
         )
-        reply = await ep.session.request(m.SetPose(*NEUTRAL), dst=tile)
-        got = reply.body
-        require(
-            isinstance(got, m.Nack) and got.code == NackCode.LATCHED,
+        await expect_nack(
+            ep,
+            tile,
+            m.SetPose(*NEUTRAL),
+            NackCode.LATCHED,
             rule,
             f"SetPose to tile 0x{tile:04x} while latched",
-            expected="Nack LATCHED",
-            got=got,
         )
     # Resume clears the latch.
     for tile in tiles:
