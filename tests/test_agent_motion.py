@@ -144,6 +144,37 @@ async def test_duplicate_seq_is_executed_once_and_acked_again(faulty: bool) -> N
         assert state.executed + 1 == agent.executed
 
 
+async def test_other_request_reusing_a_seq_is_executed_not_answered_from_the_cache() -> None:
+    # A new host session may reuse a (src, seq) still inside the dedup window.
+    async with VirtualArray(1, 1) as va, Host(va.host) as host:
+        await enumerate_array(host, 1, 1)
+        agent = va.agent(0, 0)
+        before = agent.executed
+        first = await host.request(m.SetPose(0.0, 0.1, 95.0), T00, seq=777)
+        assert not isinstance(first.body, (m.StateReport, m.Nack))
+        state = await host.request(m.GetState(), T00, seq=777)
+        assert isinstance(state.body, m.StateReport)
+        assert state.body.executed == before + 1
+        assert agent.executed - before == 2
+        assert agent.counters.duplicates == 0
+        # Same type, different body: also a new request.
+        pong = await host.request(m.Ping(1), T00, seq=778)
+        assert isinstance(pong.body, m.Pong)
+        assert pong.body.nonce == 1
+        pong = await host.request(m.Ping(2), T00, seq=778)
+        assert isinstance(pong.body, m.Pong)
+        assert pong.body.nonce == 2
+        # The replacing request is itself de-duplicated: its retransmission is answered
+        # with its own reply, and runs once.
+        ran = agent.executed
+        again = await host.request(
+            m.Ping(2), T00, seq=778, flags=Flags.ACK_REQUESTED | Flags.RETRANSMIT
+        )
+        assert again.body == pong.body
+        assert agent.executed == ran
+        assert agent.counters.duplicates == 1
+
+
 @pytest.mark.parametrize("never_latch", [False, True])
 async def test_heartbeat_loss_puts_the_tile_in_latched_safe_hold(never_latch: bool) -> None:
     cfg = VirtualArrayConfig(all_faults=AgentFaults(never_latch_heartbeat=never_latch))

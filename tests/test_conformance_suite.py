@@ -69,6 +69,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
         ("sim://1x1", "accept_bad_crc", {"framing.bad_crc"}),
         ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
+        ("sim://1x1", "replay_other_requests", {"reliability.duplicate"}),
         ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),
         # On a grid with cycles the echoes also come back around the loop (each tile
         # echoes a frame once): the detour of link_cut shows them too, and only the
@@ -94,6 +95,7 @@ def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected
     [
         ("accept_bad_crc", {"framing.bad_crc"}),
         ("execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
+        ("replay_other_requests", {"reliability.duplicate"}),
         ("never_latch_heartbeat", {"states.heartbeat_loss"}),
         (
             "forward_to_arrival_port",

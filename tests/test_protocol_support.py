@@ -70,6 +70,22 @@ def test_dedup_stores_reply_for_retransmission() -> None:
         fp.DedupCache(capacity=0)
 
 
+def test_dedup_other_request_under_the_same_seq_replaces_the_entry() -> None:
+    c: fp.DedupCache[str] = fp.DedupCache(capacity=4, window=2.0)
+    assert not c.seen(1, 7, now=0.0, request=fp.GetState())
+    c.store_reply(1, 7, "state")
+    assert c.seen(1, 7, now=0.1, request=fp.GetState())  # equal body: a retransmission
+    assert c.reply_for(1, 7) == "state"
+    assert not c.seen(1, 7, now=0.2, request=fp.Ping(3))  # other type: new
+    assert c.reply_for(1, 7) is None  # the old reply is never replayed
+    assert not c.seen(1, 7, now=0.3, request=fp.Ping(4))  # same type, other body: new
+    assert c.seen(1, 7, now=0.4, request=fp.Ping(4))
+    assert len(c) == 1
+    # The replacement is dated when it was re-recorded, not when the seq was first used.
+    assert c.seen(1, 7, now=2.2, request=fp.Ping(4))
+    assert not c.seen(1, 7, now=2.4, request=fp.Ping(4))
+
+
 def test_commit_compensation_starts_every_tile_together() -> None:
     n = len(fp.encode(fp.Message(fp.Commit(1, 50_000), seq=1, src=fp.HOST, dst=fp.BROADCAST)))
     t_hop = hop_time_us(n)

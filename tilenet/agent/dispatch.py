@@ -12,10 +12,11 @@ One table instead of scattered ``if``s: for every request type it says which
   requests. Broadcasts are never answered (docs/protocol.md).
 * ``motion`` — refused with ``NackCode.LATCHED`` while the emergency-stop or
   the watchdog latch is set (errors and latches never move a motor).
-* ``dedup`` — executed once per (src, seq); a retransmission is answered with
-  the stored reply and not executed again. NeighbourPose and LinkState are
-  exempt (periodic link-local state; unassigned tiles all share the UNASSIGNED
-  source).
+* ``dedup`` — executed once per (src, seq); a retransmission (same type and
+  body) is answered with the stored reply and not executed again; another
+  request reusing the (src, seq) is executed and replaces the stored reply.
+  NeighbourPose and LinkState are exempt (periodic link-local state; unassigned
+  tiles all share the UNASSIGNED source).
 
 Replies (frames with ``Flags.RESPONSE``) addressed to a tile are not requests;
 the agent counts and drops them.

@@ -8,6 +8,10 @@ suite's self-test can show that the matching case catches it:
   (a receiver that ignores CRC errors).
 * ``execute_duplicates`` — a retransmitted command (same source and sequence)
   is executed again instead of being acked from the de-duplication cache.
+* ``replay_other_requests`` — the de-duplication cache is keyed on (source,
+  sequence) alone: a different request reusing a seq inside the window is
+  answered with the old cached reply and not executed (the tile's behaviour
+  before the cache compared the request).
 * ``forward_to_arrival_port`` — a forwarded frame (unicast or broadcast, USB
   arrival included) is also sent back out of the port it arrived on (breaks
   "never back out of the arrival port"); once per (src, seq) per tile, so the
@@ -29,6 +33,7 @@ class AgentFaults:
 
     accept_bad_crc: bool = False
     execute_duplicates: bool = False
+    replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
 
@@ -38,6 +43,7 @@ class AgentFaults:
         return (
             self.accept_bad_crc
             or self.execute_duplicates
+            or self.replay_other_requests
             or self.forward_to_arrival_port
             or self.never_latch_heartbeat
         )

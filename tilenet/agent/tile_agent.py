@@ -27,8 +27,9 @@ the tile's :class:`~firmware_proto.RouteContext`: broadcasts are de-duplicated
 on (src, seq) *before* routing, then delivered and flooded; unicast frames for
 another tile are forwarded with fail-over and never back out of the arrival
 port; frames for this tile (or LOCAL) are executed through the request table
-(:mod:`tilenet.agent.dispatch`). A retransmitted unicast command is answered
-from the reply cache and not executed again.
+(:mod:`tilenet.agent.dispatch`; the handlers live in the
+``tilenet.agent.handlers_*`` mixins). A retransmitted unicast command (same
+type and body) is answered from the reply cache and not executed again.
 
 Frames and units: poses on the wire are array-frame (δ, φ, r) in rad and mm;
 the tile solves IK in its own frame, δ_tile = δ_array − yaw (mounting yaw in
@@ -58,21 +59,17 @@ from firmware_proto.addresses import (
     BROADCAST,
     HOST,
     LOCAL,
-    MAX_COORD,
     UNASSIGNED,
     Port,
     direction_of_port,
     is_tile_address,
-    neighbour_coord,
     port_of_direction,
-    tile_address,
     tile_coord,
-    yaw_from_link,
 )
 from firmware_proto.cobs import cobs_decode, cobs_encode
 from firmware_proto.codec import decode_frame, encode
 from firmware_proto.dedup import DedupCache
-from firmware_proto.enums import CONFIG_SPECS, Capability, ConfigKey, Fault, NackCode, TileMode
+from firmware_proto.enums import ConfigKey, Fault, NackCode, TileMode
 from firmware_proto.errors import (
     ERROR_KINDS,
     CobsError,
@@ -81,26 +78,34 @@ from firmware_proto.errors import (
     HeaderError,
     ProtocolError,
 )
-from firmware_proto.header import PROTOCOL_VERSION, Flags, Header
+from firmware_proto.header import Flags, Header
 from firmware_proto.link import Link, LinkBroken, LinkClosed
-from firmware_proto.messages import SCHEMA_FINGERPRINT, Message, nack_for_error
+from firmware_proto.messages import Message, nack_for_error
 from firmware_proto.routing import DropReason, RouteContext, outgoing, route
-from firmware_proto.timing import commit_start_offset_us
 from tilenet.agent.config import AgentConfig, initial_variables
 from tilenet.agent.dispatch import RULES, Refused, Reply
 from tilenet.agent.faults import NO_FAULTS, AgentFaults
+from tilenet.agent.handlers_config import ConfigHandlers
+from tilenet.agent.handlers_enumeration import EnumerationHandlers
+from tilenet.agent.handlers_link_test import LinkTestHandlers
+from tilenet.agent.handlers_motion import MotionHandlers
+from tilenet.agent.handlers_neighbours import NeighbourHandlers
+from tilenet.agent.handlers_requests import RequestHandlers
 from tilenet.agent.neighbours import NeighbourTable
 from tilenet.agent.persistence import MemoryStore, StoreError, TileStore
 from tilenet.agent.ports import CARDINAL, PortState
+from tilenet.agent.staging import PendingStart as _PendingStart
+from tilenet.agent.staging import Pose
+from tilenet.agent.staging import Staged as _Staged
 from tilenet.agent.streaming import StreamPacer, stream_rate_cap
 from tilenet.agent.ticker import DeadlineTimer, SharedTicker
 from tilenet.agent.watchdog import HeartbeatWatchdog
 from tilenet.geometry import ArrayGeometry, TileGeometry
 from tilenet.kinematics import joint_angles_from_pose, pose_from_joint_angles, saturate_pose
-from tilenet.motor_driver import ENCODER_COUNTS_PER_REV, ENCODER_LSB, Calibration, MotorDriver
+from tilenet.motor_driver import Calibration, MotorDriver
 from tilenet.setpoints import Mode, Setpoint, SetpointError, SetpointGenerator
 
-__all__ = ["AgentCounters", "TileAgent"]
+__all__ = ["AgentCore", "AgentCounters", "TileAgent"]
 
 _log = structlog.get_logger("tilenet.agent")
 
@@ -108,8 +113,7 @@ _TWO_PI = 2.0 * math.pi
 _HALF_PI = math.pi / 2
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
-Pose = tuple[float, float, float]
-Handler = Callable[["TileAgent", Message, PortState, float], "m.Body | None"]
+Handler = Callable[["AgentCore", Message, PortState, float], "m.Body | None"]
 _DISPATCH: dict[int, tuple[Handler, Reply, bool, bool]] | None = None
 
 
@@ -158,25 +162,9 @@ class AgentCounters:
     bad_crc_accepted: int = 0
 
 
-@dataclass(slots=True)
-class _PendingStart:
-    """A committed move waiting for its start time (loop s)."""
-
-    start: float
-    theta: np.ndarray
-    pose: Pose
-
-
-@dataclass(slots=True)
-class _Staged:
-    batch: int
-    theta: np.ndarray
-    pose: Pose
-    saturated: bool
-
-
-class TileAgent:
-    """One tile (see the module docstring).
+class AgentCore:
+    """One tile (see the module docstring): lifecycle, ports, receive path and the tick;
+    :class:`TileAgent` adds the request handlers (tilenet.agent.handlers_*).
 
     ``links`` maps ports (physical, tile frame) to their Link; missing ports are
     unconnected. ``driver`` is the tile's motors. ``array`` supplies the tile
@@ -708,7 +696,10 @@ class TileAgent:
             return
         handler, reply_kind, motion, dedup = entry
         unicast = msg.dst != BROADCAST
-        if dedup and unicast and self._commands.seen(msg.src, msg.seq, now):
+        # Keyed on the body too: a different request reusing a (src, seq) in the
+        # window is a new command, not a retransmission to answer from the cache.
+        same = None if self.faults.replay_other_requests else msg.body
+        if dedup and unicast and self._commands.seen(msg.src, msg.seq, now, same):
             self.counters.duplicates += 1
             if not self.faults.execute_duplicates:
                 cached = self._commands.reply_for(msg.src, msg.seq)
@@ -959,118 +950,6 @@ class TileAgent:
             miswired=tuple(self.ports[p].miswired for p in CARDINAL),
         )
 
-    # ------------------------------------------------------------------ enumeration
-
-    def _take_identity(
-        self, address: int, yaw: int, root: int, rows: int, cols: int, now: float
-    ) -> None:
-        self.address = address
-        self._set_yaw(yaw)
-        self.root = root
-        self.grid_rows = rows
-        self.grid_cols = cols
-        self.neighbours.entries.clear()  # filed under directions that depended on the yaw
-        self._neighbour_links.clear()
-        self._links_up = frozenset()
-        self._refresh_links(now)
-        self._rebuild_ctx()
-        self._send_link_state(now)
-
-    def _send_assigns(self, exclude: Port | None, depth: int) -> None:
-        assert self.root is not None
-        for p in CARDINAL:
-            if p is exclude or self.ports[p].link is None:
-                continue
-            body = m.Assign(
-                direction=direction_of_port(p, self.yaw_turns),
-                sender_port=int(p),
-                root=self.root,
-                rows=self.grid_rows,
-                cols=self.grid_cols,
-                depth=min(depth, 255),
-            )
-            self._send_on(
-                p, Message(body, seq=self._next_seq(), src=self.address, dst=LOCAL, hop_limit=1)
-            )
-
-    def _report_neighbours(self, now: float) -> None:
-        msg = Message(self.neighbour_report(now), seq=self._next_seq(), src=self.address, dst=HOST)
-        if self.host_attached:
-            self._send_on(Port.USB, msg)
-        else:
-            self._originate(msg, now)
-
-    def on_enumerate(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.Enumerate)
-        if (b.rows and b.row >= b.rows) or (b.cols and b.col >= b.cols):
-            raise Refused(
-                NackCode.BAD_VALUE, 0, f"root ({b.row}, {b.col}) outside {b.rows}×{b.cols}"
-            )
-        address = tile_address(b.row, b.col)
-        self.host_attached = ps.port is Port.USB
-        for p in CARDINAL:
-            self.ports[p].miswired = False
-        self._take_identity(address, b.yaw, address, b.rows, b.cols, now)
-        self._send_assigns(None, 1)
-        self._report_neighbours(now)
-        return None
-
-    def on_assign(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.Assign)
-        if ps.port is Port.USB or b.direction is Port.USB or not is_tile_address(msg.src):
-            raise Refused(
-                NackCode.BAD_VALUE, 0, "Assign must come from a tile over a cardinal link"
-            )
-        row, col = neighbour_coord(*tile_coord(msg.src), b.direction)
-        yaw = yaw_from_link(b.direction, ps.port)
-        ps.neighbour = msg.src
-        ps.neighbour_port = b.sender_port
-        if not (0 <= row <= MAX_COORD and 0 <= col <= MAX_COORD):
-            ps.miswired = True
-            raise Refused(NackCode.BAD_VALUE, 0, f"assigned coordinate ({row}, {col}) off the grid")
-        address = tile_address(row, col)
-        if not self.enumerated or b.root != self.root:
-            # First assignment, or a re-enumeration from another root (§7.4): take it.
-            for p in CARDINAL:
-                self.ports[p].miswired = False
-            self.host_attached = False
-            self._take_identity(address, yaw, b.root, b.rows, b.cols, now)
-            self._send_assigns(ps.port, b.depth + 1)
-            self._report_neighbours(now)
-        elif (address, yaw) != (self.address, self.yaw_turns):
-            ps.miswired = True
-        return None
-
-    def on_get_neighbours(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        return self.neighbour_report(now)
-
-    # ------------------------------------------------------------------ simple requests
-
-    def on_ping(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        b = msg.body
-        assert isinstance(b, m.Ping)
-        return m.Pong(b.nonce, msg.hops)
-
-    def on_get_info(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        return m.Info(
-            firmware=self.config.firmware,
-            protocol_version=PROTOCOL_VERSION,
-            schema_fingerprint=SCHEMA_FINGERPRINT,
-            unique_id=self.unique_id,
-            capabilities=self.config.capabilities,
-        )
-
-    def on_get_state(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        return self.state_report(now)
-
-    def on_stream_state(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.StreamState)
-        self._start_stream(b.rate, msg.src, now)
-        return None
-
     def _start_stream(self, rate: float, dst: int, now: float) -> float:
         n_tiles = max(1, self.grid_rows * self.grid_cols)
         cap = stream_rate_cap(
@@ -1081,280 +960,14 @@ class TileAgent:
         self.variables[ConfigKey.STREAM_RATE] = granted
         return granted
 
-    def on_heartbeat(self, msg: Message, ps: PortState, now: float) -> None:
-        if self.watchdog.feed(now):
-            self._safe_hold = False  # faulty never-latch variant: the trip clears itself
-        return None
 
-    # ------------------------------------------------------------------ motion requests
-
-    def on_set_pose(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        b = msg.body
-        assert isinstance(b, m.SetPose)
-        self._require_enumerated()
-        theta, pose, saturated = self._solve_pose(b.delta, b.phi, b.r, b.saturate)
-        self._check_strain(pose, now)
-        self._start_move(theta, pose, now, saturated)
-        return m.PoseTaken(*pose, saturated=saturated, request_hops=msg.hops)
-
-    def _require_enumerated(self) -> None:
-        if not self.enumerated:
-            # Poses are array-frame: without the mounting yaw δ cannot be converted.
-            raise Refused(NackCode.NOT_ENUMERATED, 0, "enumerate first (yaw unknown)")
-
-    def on_set_joint_angles(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.SetJointAngles)
-        theta = np.asarray(b.theta, dtype=np.float64)
-        lo, hi = self.tile.theta_min, self.tile.theta_max
-        bad = [i for i in range(3) if not lo <= theta[i] <= hi]
-        if bad:
-            raise Refused(
-                NackCode.JOINT_LIMIT,
-                bad[0] + 1,
-                f"θ{bad[0] + 1} = {theta[bad[0]]} outside [{lo}, {hi}]",
-            )
-        pose = self._pose_from_theta(theta)
-        self._check_strain(pose, now)
-        self._start_move(theta, pose, now, False)
-        return None
-
-    def on_hold(self, msg: Message, ps: PortState, now: float) -> None:
-        gen = self.generator
-        if gen is not None and gen.estopped:
-            return None  # already holding after the stop ramp; the latch stays
-        self._hold_measured(now)
-        self._target_pose = self._current_pose
-        self._safe_hold = True
-        self._announce_pose(now)
-        return None
-
-    def on_vibrate(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.Vibrate)
-        gen = self.generator
-        assert gen is not None
-        if b.amplitude == 0.0:
-            if gen.mode is Mode.VIBRATE:
-                gen.hold(now)
-            return None
-        try:
-            gen.vibrate(now, b.amplitude, b.frequency)
-        except SetpointError as exc:
-            raise Refused(NackCode.BAD_VALUE, 0, str(exc)) from None
-        self._safe_hold = False
-        return None
-
-    def on_stage_pose(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        b = msg.body
-        assert isinstance(b, m.StagePose)
-        self._require_enumerated()
-        theta, pose, saturated = self._solve_pose(b.delta, b.phi, b.r, b.saturate)
-        # No strain check here: the neighbours' targets after the Commit are their own
-        # staged moves, which this tile cannot know; checking against their current
-        # targets would refuse valid coordinated transitions. The coordinator checks
-        # the whole staged set with the same margin.
-        self._staged = _Staged(b.batch, theta, pose, saturated)
-        return m.PoseTaken(*pose, saturated=saturated, request_hops=msg.hops)
-
-    def on_commit(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.Commit)
-        staged = self._staged
-        if staged is None or staged.batch != b.batch:
-            raise Refused(NackCode.NO_STAGED_MOVE, b.batch, "nothing staged under this batch")
-        self._staged = None
-        frame_bytes = len(encode(msg))
-        offset_us = commit_start_offset_us(
-            b.start_delay_us,
-            msg.hops,
-            frame_bytes,
-            self.variables[ConfigKey.LINK_BAUD],
-            self.variables[ConfigKey.HOP_LATENCY],
-        )
-        self._saturated = staged.saturated
-        self.last_commit_rx = now
-        self._pending = _PendingStart(now + offset_us * 1e-6, staged.theta, staged.pose)
-        return None
-
-    def on_stop(self, msg: Message, ps: PortState, now: float) -> None:
-        gen = self.generator
-        assert gen is not None
-        self._pending = None
-        self._staged = None  # §7.3: Stop discards a staged move
-        gen.hold(now)
-        self._target_pose = self._pose_from_theta(gen.target)
-        return None
-
-    def on_emergency_stop(self, msg: Message, ps: PortState, now: float) -> None:
-        gen = self.generator
-        assert gen is not None
-        self._pending = None
-        self._staged = None
-        gen.emergency_stop(now)
-        self._target_pose = self._pose_from_theta(gen.target)
-        return None
-
-    def on_resume(self, msg: Message, ps: PortState, now: float) -> None:
-        gen = self.generator
-        assert gen is not None
-        self.watchdog.resume()
-        if gen.estopped:
-            gen.release(now)
-        return None
-
-    # ------------------------------------------------------------------ neighbours
-
-    def on_neighbour_pose(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.NeighbourPose)
-        if ps.port is Port.USB:
-            return None
-        ps.neighbour = msg.src
-        direction = self._port_dir[ps.port]
-        self.neighbours.update(
-            direction,
-            msg.src,
-            (b.delta, b.phi, b.r),
-            (b.target_delta, b.target_phi, b.target_r),
-            now,
-        )
-        if msg.src == UNASSIGNED and self.enumerated and self.root is not None:
-            # A restarted or late neighbour: enumerate it from here.
-            self._send_assign_on(ps.port)
-        return None
-
-    def on_link_state(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.LinkState)
-        if ps.port is Port.USB or not is_tile_address(msg.src) or not self.enumerated:
-            return None  # an unassigned sender's "array directions" mean nothing yet
-        direction = self._port_dir[ps.port]
-        links = frozenset(d for d, up in zip(CARDINAL, b.up, strict=True) if up)
-        if self._neighbour_links.get(direction) != links:
-            self._neighbour_links[direction] = links
-            self._rebuild_ctx()
-        return None
-
-    def _send_assign_on(self, port: Port) -> None:
-        assert self.root is not None
-        body = m.Assign(
-            direction=direction_of_port(port, self.yaw_turns),
-            sender_port=int(port),
-            root=self.root,
-            rows=self.grid_rows,
-            cols=self.grid_cols,
-        )
-        self._send_on(
-            port, Message(body, seq=self._next_seq(), src=self.address, dst=LOCAL, hop_limit=1)
-        )
-
-    # ------------------------------------------------------------------ calibration, config
-
-    def on_set_calibration(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.SetCalibration)
-        if self.setpoint is not None and self.setpoint.moving:
-            raise Refused(NackCode.BUSY, 0, "calibrate while holding still")
-        cal = Calibration(
-            zero_offset=tuple(z * ENCODER_LSB for z in b.zero),  # type: ignore[arg-type]
-            direction=tuple(-1 if rev else 1 for rev in b.reversed),  # type: ignore[arg-type]
-        )
-        persisted = True
-        try:
-            self.store.save(
-                "calibration",
-                {"zero_offset": list(cal.zero_offset), "direction": list(cal.direction)},
-            )
-        except StoreError as exc:
-            _log.error("calibration_not_persisted", tile=self.name, error=str(exc))
-            persisted = False
-        self.driver.set_calibration(cal)
-        self._calibrated = True
-        self._calibration_persisted = persisted
-        # The joint angles changed meaning: hold where the legs now read.
-        self._hold_measured(now)
-        self._target_pose = self._current_pose
-        if not persisted:
-            raise Refused(NackCode.BUSY, 1, "calibration applied but not persisted")
-        return None
-
-    def on_get_calibration(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        cal = self.driver.calibration
-        zero = tuple(round(z / ENCODER_LSB) % ENCODER_COUNTS_PER_REV for z in cal.zero_offset)
-        return m.Calibration(
-            zero=zero,
-            reversed=tuple(d < 0 for d in cal.direction),
-            persisted=self._calibration_persisted,
-        )
-
-    def on_get_config(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        b = msg.body
-        assert isinstance(b, m.GetConfig)
-        return m.ConfigValue(b.key, self.variables[b.key])
-
-    def on_set_config(self, msg: Message, ps: PortState, now: float) -> m.Body:
-        b = msg.body
-        assert isinstance(b, m.SetConfig)
-        key, value = b.key, b.value
-        spec = CONFIG_SPECS[key]
-        if not spec.lo <= value <= spec.hi:
-            raise Refused(
-                NackCode.BAD_VALUE, int(key), f"{key.name} outside [{spec.lo}, {spec.hi}]"
-            )
-        gen = self.generator
-        assert gen is not None
-        moving = self.setpoint is not None and self.setpoint.moving
-        v = self.variables
-        if key in (ConfigKey.THETA_MIN, ConfigKey.THETA_MAX):
-            lo = value if key is ConfigKey.THETA_MIN else v[ConfigKey.THETA_MIN]
-            hi = value if key is ConfigKey.THETA_MAX else v[ConfigKey.THETA_MAX]
-            if not lo < hi:
-                raise Refused(NackCode.BAD_VALUE, int(key), "theta_min must stay below theta_max")
-            if moving:
-                raise Refused(NackCode.BUSY, int(key), "change limits while holding still")
-            held = gen.last_theta
-            if np.any(held < lo) or np.any(held > hi):
-                raise Refused(NackCode.BAD_VALUE, int(key), "the legs are outside the new limits")
-            v[key] = value
-            self._apply_variables()
-            self._hold_measured(now)
-        elif key is ConfigKey.SETPOINT_RATE:
-            if moving:
-                raise Refused(NackCode.BUSY, int(key), "change the rate while holding still")
-            v[key] = value
-            self._period = 1.0 / value
-            self._hold_measured(now)
-            if self._running:
-                self._schedule_ticks()
-        elif key is ConfigKey.STREAM_RATE:
-            v[key] = self._start_stream(value, HOST, now)
-        else:
-            v[key] = value
-            if key in (ConfigKey.VEL_MAX, ConfigKey.ACC_MAX, ConfigKey.STRAIN_MARGIN):
-                self._apply_variables()
-                gen.vel_max = v[ConfigKey.VEL_MAX]
-                gen.acc_max = v[ConfigKey.ACC_MAX]
-            elif key is ConfigKey.HEARTBEAT_TIMEOUT:
-                self.watchdog.set_timeout(value, now)
-        persist = {k.name: val for k, val in v.items() if k is not ConfigKey.STREAM_RATE}
-        try:
-            self.store.save("config", persist)
-        except StoreError as exc:
-            _log.error("config_not_persisted", tile=self.name, error=str(exc))
-        return m.ConfigValue(key, v[key])
-
-    # ------------------------------------------------------------------ test-only
-
-    def on_link_disable(self, msg: Message, ps: PortState, now: float) -> None:
-        b = msg.body
-        assert isinstance(b, m.LinkDisable)
-        if not self.config.capabilities & Capability.LINK_DISABLE:
-            raise Refused(NackCode.NOT_CAPABLE, int(Capability.LINK_DISABLE), "no LINK_DISABLE")
-        target = self.ports[Port(b.port)]
-        target.disabled = b.disabled
-        if b.disabled:
-            target.tx_queue.clear()
-            self.neighbours.forget(self._port_dir[target.port])
-        self._refresh_links(now)
-        return None
+class TileAgent(
+    EnumerationHandlers,
+    RequestHandlers,
+    MotionHandlers,
+    NeighbourHandlers,
+    ConfigHandlers,
+    LinkTestHandlers,
+    AgentCore,
+):
+    """One tile (see the module docstring and :class:`AgentCore` for the arguments)."""

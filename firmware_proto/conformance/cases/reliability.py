@@ -1,4 +1,5 @@
-"""Reliability: a retransmitted command (same src and seq) executes once and is answered again."""
+"""Reliability: a retransmitted command (same src and seq) executes once and is answered again;
+another request reusing that (src, seq) is executed, not answered with the old reply."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
 from firmware_proto.header import Flags
+from firmware_proto.session import ReplyTimeout
 
 #: A reachable pose near neutral (δ, φ, r): array frame, rad and mm.
 _POSE = (0.0, 0.0, 85.0)
@@ -22,7 +24,10 @@ async def executed_per_read(ep: Endpoint, tile: int) -> tuple[int, int]:
 @case(
     "reliability.duplicate",
     clause=clause("reliability.duplicate"),
-    title="a duplicate sequence number executes once (executed counter) and is answered again",
+    title=(
+        "a duplicate sequence number executes once (executed counter) and is answered again;"
+        " another request under it is executed"
+    ),
 )
 async def duplicate(ep: Endpoint) -> None:
     rule = clause("reliability.duplicate")
@@ -72,4 +77,19 @@ async def duplicate(ep: Endpoint) -> None:
         "executed counter after 3 copies of one SetPose",
         expected=f"+{per_read + 1} (1 SetPose + {per_read} for GetState)",
         got=f"+{after - before}",
+    )
+    # A new session may reuse the seq inside the window: another request is new.
+    other = m.Message(m.GetState(), seq=request.seq, src=request.src, dst=request.dst)
+    try:
+        reply = await ep.session.exchange(other)
+    except ReplyTimeout:
+        reply = None
+    require(
+        reply is not None and reply.seq == request.seq and isinstance(reply.body, m.StateReport),
+        rule,
+        "reply to a GetState reusing the SetPose's seq",
+        expected=f"StateReport under seq {request.seq}",
+        got="no reply (the cached PoseTaken, presumably)"
+        if reply is None
+        else f"{type(reply.body).__name__} under seq {reply.seq}",
     )
