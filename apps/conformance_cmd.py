@@ -13,10 +13,10 @@ simulated seconds) unless the URL carries ``?realtime=1``.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from typing import Any
 
+from apps.array_args import grid_size
 from apps.cli import UsageError
 from firmware_proto.conformance.endpoint import SuiteOptions
 from firmware_proto.conformance.junit import write_junit
@@ -45,7 +45,9 @@ def register(subparsers: Any) -> None:
         metavar="ROW,COL[,YAW]",
         help="coordinate (and yaw, quarter turns) given to the USB tile (default 0,0,0)",
     )
-    p.add_argument("--grid", metavar="RxC", help="expected array size (sim:// URLs imply it)")
+    p.add_argument(
+        "--grid", type=grid_size, metavar="RxC", help="expected array size (sim:// URLs imply it)"
+    )
     p.add_argument(
         "--time-scale",
         type=float,
@@ -80,15 +82,6 @@ def _parse_root(text: str) -> tuple[int, int, int]:
     return values[0], values[1], values[2]
 
 
-def _parse_grid(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    match = re.fullmatch(r"([0-9]+)[xX]([0-9]+)", text)
-    if match is None or min(int(match.group(1)), int(match.group(2))) < 1:
-        raise UsageError(f"--grid: expected ROWSxCOLS such as 4x4, got {text!r}")
-    return int(match.group(1)), int(match.group(2))
-
-
 def _print(result: CaseResult) -> None:
     print(result.line(), flush=True)
 
@@ -115,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         reply_timeout_s=args.timeout,
         baud=args.baud,
         root=_parse_root(args.root),
-        grid=_parse_grid(args.grid),
+        grid=args.grid,
         time_scale=args.time_scale,
     )
     clock = "real time" if options.realtime else "virtual time"

@@ -588,7 +588,7 @@ async def open_sim_array_link(spec: Any, **options: Any) -> Link:
         geom = geom.model_copy(update={"rows": spec.rows, "cols": spec.cols, "mounting_yaw": None})
     if yaws:
         geom = geom.with_yaws(yaws)
-    if getattr(spec, "strain_margin", None) is not None:
+    if spec.strain_margin is not None:
         geom = geom.model_copy(update={"strain_margin": float(spec.strain_margin)})
     cfg = dataclasses.replace(
         base,

@@ -84,6 +84,14 @@ async def run_once(
 
 
 TO_T01: list[Seg] = [(0.0, 3.0, T00), (3.0, 4.0, STRIP), (4.0, 12.0, T01)]
+#: T00 → T01, then back across the strip to T00.
+THERE_AND_BACK: list[Seg] = [
+    (0.0, 3.0, T00),
+    (3.0, 4.0, STRIP),
+    (4.0, 8.0, T01),
+    (8.0, 9.0, STRIP),
+    (9.0, 15.0, (-135.0, 130.5)),
+]
 
 
 async def test_moves_to_the_target_and_ends_in_safe_hold() -> None:
@@ -315,16 +323,9 @@ async def test_cycling_through_targets_from_the_tick_hook() -> None:
                 coord.request_stop()
 
     geom = ArrayGeometry(rows=2, cols=2)
-    segments: list[Seg] = [
-        (0.0, 3.0, T00),
-        (3.0, 4.0, STRIP),
-        (4.0, 8.0, T01),
-        (8.0, 9.0, STRIP),
-        (9.0, 15.0, (-135.0, 130.5)),
-    ]
     async with VirtualArray(2, 2) as va, HostSession(va.host, retry=DEFAULT_RETRY) as session:
         client = ArrayClient(session, grid=(2, 2))
-        async with ReplayTracker(track(segments), speed=1.0) as tracker:
+        async with ReplayTracker(track(THERE_AND_BACK), speed=1.0) as tracker:
             ctl = Controller(RegionPartition(geom), T01)
             coord = Coordinator(client, tracker, ctl, geom, on_tick=lambda r: on_tick(r, va, coord))
             outcome = await coord.run(max_time_s=14.0, stop_when_done=False)
@@ -378,16 +379,9 @@ async def test_4x4_interior_route_over_the_wire() -> None:
 async def test_run_twice_for_two_legs() -> None:
     # How sim.closed_loop drives a cycle: one run() per leg, set_target in between.
     geom = ArrayGeometry(rows=2, cols=2)
-    segments: list[Seg] = [
-        (0.0, 3.0, T00),
-        (3.0, 4.0, STRIP),
-        (4.0, 8.0, T01),
-        (8.0, 9.0, STRIP),
-        (9.0, 15.0, (-135.0, 130.5)),
-    ]
     async with VirtualArray(2, 2) as va, HostSession(va.host, retry=DEFAULT_RETRY) as session:
         client = ArrayClient(session, grid=(2, 2))
-        async with ReplayTracker(track(segments), speed=1.0) as tracker:
+        async with ReplayTracker(track(THERE_AND_BACK), speed=1.0) as tracker:
             ctl = Controller(RegionPartition(geom), T01)
             coord = Coordinator(client, tracker, ctl, geom)
             first = await coord.run(max_time_s=14.0)
