@@ -65,6 +65,7 @@ from sim.motors import MotorParams, SimMotorDriver, SimMotors
 from tilenet.agent import AgentConfig, AgentFaults, MemoryStore, TileAgent
 from tilenet.agent.faults import NO_FAULTS
 from tilenet.agent.ticker import SharedTicker
+from tilenet.aliases import NEUTRAL_POSE, Pose, TileIndex
 from tilenet.geometry import ArrayGeometry
 from tilenet.kinematics import joint_angles_from_pose, pose_from_joint_angles
 
@@ -84,7 +85,6 @@ __all__ = [
 #: Bus node name of the host.
 HOST_NODE = "host"
 
-Coord = tuple[int, int]
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
 
@@ -105,7 +105,7 @@ class Rewire:
     to plug a cable into a port that should have stayed empty.
     """
 
-    tile: Coord
+    tile: TileIndex
     intended: Port
     actual: Port
 
@@ -114,7 +114,7 @@ class Rewire:
             raise ValueError(f"Rewire at {self.tile}: only cardinal ports can be rewired")
 
 
-def swapped_ports(tile: Coord, a: Port, b: Port) -> tuple[Rewire, Rewire]:
+def swapped_ports(tile: TileIndex, a: Port, b: Port) -> tuple[Rewire, Rewire]:
     """The cables of physical ports ``a`` and ``b`` of ``tile`` plugged into each other's port."""
     return (Rewire(tile, a, b), Rewire(tile, b, a))
 
@@ -150,13 +150,13 @@ class VirtualArrayConfig:
     usb_latency: float = USB_LATENCY
     faults: FaultModel = field(default_factory=FaultModel)
     usb_faults: FaultModel = field(default_factory=FaultModel)
-    tile_faults: Mapping[Coord, AgentFaults] = field(default_factory=dict)
+    tile_faults: Mapping[TileIndex, AgentFaults] = field(default_factory=dict)
     all_faults: AgentFaults = NO_FAULTS
-    missing: frozenset[Coord] = frozenset()
+    missing: frozenset[TileIndex] = frozenset()
     rewire: tuple[Rewire, ...] = ()
-    root: Coord = (0, 0)
+    root: TileIndex = (0, 0)
     seed: int = 0
-    neutral: tuple[float, float, float] = (0.0, 0.0, 90.0)
+    neutral: Pose = NEUTRAL_POSE
     motor_params: MotorParams | None = None
     record_setpoints: bool = False
     shared_ticker: bool = True
@@ -216,7 +216,7 @@ class VirtualArray:
         self.geometry = geom
         self.bus = SimBus(seed=cfg.seed)
         #: Present tiles, row-major.
-        self.coords: list[Coord] = [
+        self.coords: list[TileIndex] = [
             (r, c) for r in range(rows) for c in range(cols) if (r, c) not in cfg.missing
         ]
         sol = joint_angles_from_pose(cfg.neutral[0], cfg.neutral[1], cfg.neutral[2], geom.tile)
@@ -227,11 +227,11 @@ class VirtualArray:
         )
         self.motors = self._new_bank(_loop_time_or_zero())
         #: Bank slice index of each present tile (motors 3i..3i+2).
-        self.index: dict[Coord, int] = {rc: i for i, rc in enumerate(self.coords)}
-        self.drivers: dict[Coord, SimMotorDriver] = {}
-        self.stores: dict[Coord, MemoryStore] = {}
+        self.index: dict[TileIndex, int] = {rc: i for i, rc in enumerate(self.coords)}
+        self.drivers: dict[TileIndex, SimMotorDriver] = {}
+        self.stores: dict[TileIndex, MemoryStore] = {}
         #: Every setpoint each tile's driver received (only with ``record_setpoints``).
-        self.setpoint_log: dict[Coord, list[SetpointRecord]] = {}
+        self.setpoint_log: dict[TileIndex, list[SetpointRecord]] = {}
         for i, rc in enumerate(self.coords):
             self.drivers[rc] = SimMotorDriver(self.motors, first=3 * i)
             self.stores[rc] = MemoryStore()
@@ -246,11 +246,11 @@ class VirtualArray:
         self.host: SimLink = host_end
         #: The shared setpoint ticker (``config.shared_ticker``), else None.
         self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
-        self.agents: dict[Coord, TileAgent] = {}
+        self.agents: dict[TileIndex, TileAgent] = {}
         for rc in self.coords:
             self.agents[rc] = self._make_agent(rc, self._links[rc])
         self._tg: asyncio.TaskGroup | None = None
-        self._tasks: dict[Coord, asyncio.Task[None]] = {}
+        self._tasks: dict[TileIndex, asyncio.Task[None]] = {}
         self._started_once = False
         self._ticker_task: asyncio.Task[None] | None = None
 
@@ -266,14 +266,14 @@ class VirtualArray:
 
     def _wire(
         self, rows: int, cols: int, geom: ArrayGeometry, cfg: VirtualArrayConfig
-    ) -> dict[Coord, dict[Port, Link | None]]:
+    ) -> dict[TileIndex, dict[Port, Link | None]]:
         """Build every UART cable; return each tile's physical port → Link."""
-        plug: dict[Coord, dict[Port, Port]] = {}
+        plug: dict[TileIndex, dict[Port, Port]] = {}
         for rw in cfg.rewire:
             if not (0 <= rw.tile[0] < rows and 0 <= rw.tile[1] < cols):
                 raise ValueError(f"rewired tile {rw.tile} is not a tile of {rows}×{cols}")
             plug.setdefault(rw.tile, {})[rw.intended] = rw.actual
-        links: dict[Coord, dict[Port, Link | None]] = {
+        links: dict[TileIndex, dict[Port, Link | None]] = {
             (r, c): {} for r in range(rows) for c in range(cols)
         }
         for r in range(rows):
@@ -303,7 +303,7 @@ class VirtualArray:
                     links[nb][pb] = end_b
         return links
 
-    def _make_agent(self, rc: Coord, links: Mapping[Port, Link | None]) -> TileAgent:
+    def _make_agent(self, rc: TileIndex, links: Mapping[Port, Link | None]) -> TileAgent:
         cfg = self.config
         r, c = rc
         driver: Any = self.drivers[rc]
@@ -370,7 +370,7 @@ class VirtualArray:
         """The agent of tile (row, col) (KeyError for a missing tile)."""
         return self.agents[(row, col)]
 
-    def tiles(self) -> Iterable[tuple[Coord, TileAgent]]:
+    def tiles(self) -> Iterable[tuple[TileIndex, TileAgent]]:
         """(coordinate, agent) of every present tile, row-major."""
         return self.agents.items()
 
@@ -418,18 +418,18 @@ class VirtualArray:
         out[present, 2] = r
         return out
 
-    def in_safe_hold(self) -> dict[Coord, bool]:
+    def in_safe_hold(self) -> dict[TileIndex, bool]:
         """Per present tile: motors energised and the agent reports SAFE_HOLD or ESTOP."""
         return {
             rc: self.drivers[rc].energised and a.mode in (TileMode.SAFE_HOLD, TileMode.ESTOP)
             for rc, a in self.agents.items()
         }
 
-    def expected_port(self, rc: Coord, direction: Port) -> Port:
+    def expected_port(self, rc: TileIndex, direction: Port) -> Port:
         """Physical port of tile ``rc`` that faces array ``direction`` (given its yaw)."""
         return port_of_direction(direction, self.geometry.yaw_turns(*rc))
 
-    def wiring(self, rc: Coord) -> dict[Port, Port | None]:
+    def wiring(self, rc: TileIndex) -> dict[Port, Port | None]:
         """Physical port → array direction its cable actually runs in (None: no cable)."""
         out: dict[Port, Port | None] = dict.fromkeys(_CARDINAL)
         for name, cable in self.bus.cables.items():
@@ -443,20 +443,20 @@ class VirtualArray:
 
     # ------------------------------------------------------------------ faults
 
-    def cut(self, a: Coord, b: Coord) -> None:
+    def cut(self, a: TileIndex, b: TileIndex) -> None:
         """Cut the cable between tiles ``a`` and ``b`` (neither end notices at once)."""
         self.bus.cut(tile_node(*a), tile_node(*b))
 
-    def restore(self, a: Coord, b: Coord) -> None:
+    def restore(self, a: TileIndex, b: TileIndex) -> None:
         """Reconnect the cable between tiles ``a`` and ``b``."""
         self.bus.restore(tile_node(*a), tile_node(*b))
 
-    def kill(self, rc: Coord) -> None:
+    def kill(self, rc: TileIndex) -> None:
         """Power tile ``rc`` off: its agent stops (motors held), its links go dead."""
         self.bus.kill(tile_node(*rc))
         self.agents[rc].close()
 
-    def restart(self, rc: Coord) -> None:
+    def restart(self, rc: TileIndex) -> None:
         """Power tile ``rc`` back on: a fresh agent (same store, so calibration persists)."""
         if self._tg is None:
             raise RuntimeError("restart() needs the array to be running (inside async with)")
@@ -473,7 +473,7 @@ def _loop_time_or_zero() -> float:
         return 0.0
 
 
-def _direction_between(a: Coord, b: Coord) -> Port:
+def _direction_between(a: TileIndex, b: TileIndex) -> Port:
     step = (b[0] - a[0], b[1] - a[1])
     return {(-1, 0): Port.N, (0, 1): Port.E, (1, 0): Port.S, (0, -1): Port.W}[step]
 

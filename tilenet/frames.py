@@ -4,6 +4,11 @@ The array frame has x east, y north, z up, origin at the centre of the array's
 base plane. Tile (row, col) has its frame at its base centre O_B, rotated about
 z by its mounting yaw (quarter turns, counter-clockwise from above). Only δ
 changes between frames; φ and r are frame-independent. Units mm and rad.
+
+δ on the wire (SetPose, StagePose, PoseTaken, StateReport, NeighbourPose) is
+array-frame in [−π, π) (:func:`wire_delta`); a tile's own IK takes δ_tile in
+[0, 2π) (:func:`delta_array_to_tile`). Those two functions are the only places
+δ is wrapped: the host, the tiles and the dry run all call them.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ __all__ = [
     "delta_tile_to_array",
     "plate_corners_array",
     "tile_to_array",
+    "wire_delta",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -37,6 +43,11 @@ def delta_tile_to_array(delta: npt.ArrayLike, yaw: npt.ArrayLike) -> FloatArray:
     """δ in the array frame (rad, [0, 2π)) from δ in a tile frame and the tile's yaw (rad)."""
     out: FloatArray = np.mod(np.asarray(delta, np.float64) + np.asarray(yaw, np.float64), _TWO_PI)
     return out
+
+
+def wire_delta(delta: float) -> float:
+    """δ (rad, any turn) as the wire carries it: the same direction in [−π, π)."""
+    return (delta + math.pi) % _TWO_PI - math.pi
 
 
 def _rotation_z(yaw: float) -> FloatArray:

@@ -406,21 +406,3 @@ def phi_radially_symmetric(
         lo, hi = centre - step, centre + step
     out: FloatArray = np.where(np.isinf(best), np.nan, best)
     return out
-
-
-_FRAME_NAMES = (
-    "delta_array_to_tile",
-    "delta_tile_to_array",
-    "plate_corners_array",
-    "tile_to_array",
-)
-
-
-def __getattr__(name: str) -> object:
-    # The frame transforms live in tilenet.frames (which imports this module);
-    # they are reachable from here too, resolved lazily to avoid an import cycle.
-    if name in _FRAME_NAMES:
-        from tilenet import frames
-
-        return getattr(frames, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from firmware_proto.addresses import Port
+from tilenet.aliases import Pose, TileIndex
 from tilenet.geometry import ArrayGeometry
 from tilenet.workspace.material import MaterialViolation, pair_violation
 
@@ -32,8 +33,6 @@ DIRECTION_OFFSET: dict[Port, tuple[int, int]] = {
     Port.S: (1, 0),
     Port.W: (0, -1),
 }
-
-Pose = tuple[float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,7 +70,7 @@ class NeighbourTable:
     def violation(
         self,
         target: Pose,
-        coord: tuple[int, int],
+        coord: TileIndex,
         array: ArrayGeometry,
         now: float,
     ) -> tuple[Port, MaterialViolation] | None:

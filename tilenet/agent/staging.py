@@ -6,10 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PendingStart", "Pose", "Staged"]
+from tilenet.aliases import Pose
 
-#: (δ rad, φ rad, r mm) in the array frame.
-Pose = tuple[float, float, float]
+__all__ = ["PendingStart", "Staged"]
 
 
 @dataclass(slots=True)

@@ -95,11 +95,11 @@ from tilenet.agent.neighbours import NeighbourTable
 from tilenet.agent.persistence import MemoryStore, StoreError, TileStore
 from tilenet.agent.ports import CARDINAL, PortState
 from tilenet.agent.staging import PendingStart as _PendingStart
-from tilenet.agent.staging import Pose
 from tilenet.agent.staging import Staged as _Staged
 from tilenet.agent.streaming import StreamPacer, stream_rate_cap
 from tilenet.agent.ticker import DeadlineTimer, SharedTicker
 from tilenet.agent.watchdog import HeartbeatWatchdog
+from tilenet.aliases import Pose
 from tilenet.geometry import ArrayGeometry, TileGeometry
 from tilenet.kinematics import joint_angles_from_pose, pose_from_joint_angles, saturate_pose
 from tilenet.motor_driver import Calibration, MotorDriver
