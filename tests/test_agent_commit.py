@@ -30,21 +30,21 @@ async def test_commit_starts_every_tile_of_8x8_within_one_setpoint_period() -> N
                     m.StagePose(0.0, 0.0, 70.0 + r + c, batch=7), fp.tile_address(r, c)
                 )
                 assert isinstance(reply.body, m.PoseTaken)
-        assert all(not a.setpoint.moving for _, a in va.tiles())  # type: ignore[union-attr]
+        assert all(not a.state.setpoint.moving for _, a in va.tiles())  # type: ignore[union-attr]
         commit = fp.Message(m.Commit(7, 0), seq=1, src=fp.HOST, dst=fp.BROADCAST)
         frame_bytes = len(fp.encode(commit))
         delay = int(min_commit_delay_us(rows + cols - 2, frame_bytes)) + 2000
         t_sent = asyncio.get_running_loop().time()
         await host.send(m.Commit(7, delay), fp.BROADCAST)
         await asyncio.sleep(0.2)
-        starts = [a.last_commit_start for _, a in va.tiles()]
-        ticks = [a.last_commit_tick for _, a in va.tiles()]
+        starts = [a.state.last_commit_start for _, a in va.tiles()]
+        ticks = [a.state.last_commit_tick for _, a in va.tiles()]
         assert all(s is not None for s in starts)
         assert all(t is not None for t in ticks)
         period = 1 / 250
         start_spread = max(starts) - min(starts)  # type: ignore[type-var,operator]
         tick_spread = max(ticks) - min(ticks)  # type: ignore[type-var,operator]
-        rx = [a.last_commit_rx for _, a in va.tiles()]
+        rx = [a.state.last_commit_rx for _, a in va.tiles()]
         rx_spread = max(rx) - min(rx)  # type: ignore[type-var,operator]
         # The Commit reached the far corner 14 store-and-forward hops (~3.2 ms) after the
         # root; the hop compensation brings the starts within a quarter period.
@@ -52,7 +52,7 @@ async def test_commit_starts_every_tile_of_8x8_within_one_setpoint_period() -> N
         assert start_spread < period / 4, start_spread
         assert tick_spread <= period + 1e-9, tick_spread
         assert min(starts) >= t_sent + delay * 1e-6 - 1e-3  # type: ignore[type-var,operator]
-        assert all(a.setpoint.moving for _, a in va.tiles())  # type: ignore[union-attr]
+        assert all(a.state.setpoint.moving for _, a in va.tiles())  # type: ignore[union-attr]
 
 
 async def test_commit_of_another_batch_does_not_start_and_unicast_is_nacked() -> None:
@@ -64,11 +64,11 @@ async def test_commit_of_another_batch_does_not_start_and_unicast_is_nacked() ->
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.NO_STAGED_MOVE
         await asyncio.sleep(0.1)
-        assert not va.agent(0, 0).setpoint.moving  # type: ignore[union-attr]
+        assert not va.agent(0, 0).state.setpoint.moving  # type: ignore[union-attr]
         reply = await host.request(m.Commit(3, 0), me)
         assert isinstance(reply.body, m.Ack)
         await asyncio.sleep(0.1)
-        assert va.agent(0, 0).setpoint.moving  # type: ignore[union-attr]
+        assert va.agent(0, 0).state.setpoint.moving  # type: ignore[union-attr]
 
 
 async def test_move_straining_the_material_is_nacked() -> None:
@@ -89,7 +89,7 @@ async def test_move_straining_the_material_is_nacked() -> None:
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.STRAIN_LIMIT
         assert reply.body.detail == int(fp.Port.W)
-        assert not va.agent(0, 1).setpoint.moving  # type: ignore[union-attr]
+        assert not va.agent(0, 1).state.setpoint.moving  # type: ignore[union-attr]
         # A milder tilt is fine, and a wider margin (set over the wire) admits the first.
         assert isinstance((await host.request(m.SetPose(0.0, 0.05, 90.0), east)).body, m.PoseTaken)
         reply = await host.request(m.SetConfig(ConfigKey.STRAIN_MARGIN, 0.6), east)
@@ -108,7 +108,7 @@ async def test_vibrate_oscillates_r_and_amplitude_zero_stops() -> None:
         thetas = []
         for _ in range(25):
             await asyncio.sleep(0.004)
-            thetas.append(agent.setpoint.theta.copy())  # type: ignore[union-attr]
+            thetas.append(agent.state.setpoint.theta.copy())  # type: ignore[union-attr]
         spread = np.ptp(np.array(thetas), axis=0)
         assert spread.min() > 0.05
         assert isinstance((await host.request(m.Vibrate(0.0, 10.0), me)).body, m.Ack)
@@ -173,4 +173,4 @@ async def test_pose_commands_need_enumeration_joint_commands_do_not() -> None:
         assert reply.body.code is NackCode.NOT_ENUMERATED
         reply = await host.request(m.SetJointAngles((0.6, 0.6, 0.6)), fp.LOCAL)
         assert isinstance(reply.body, m.Ack)
-        assert va.agent(0, 0).setpoint is not None
+        assert va.agent(0, 0).state.setpoint is not None

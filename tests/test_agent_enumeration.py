@@ -33,13 +33,13 @@ async def test_coordinates_and_yaw_are_learned(
 ) -> None:
     async with VirtualArray(rows, cols, _config(rows, cols, yaws)) as va, Host(va.host) as host:
         await asyncio.sleep(0.05)
-        assert all(a.address == fp.UNASSIGNED for _, a in va.tiles())
+        assert all(a.state.address == fp.UNASSIGNED for _, a in va.tiles())
         reply = await enumerate_array(host, rows, cols)
         assert isinstance(reply.body, m.Ack)
         for (r, c), agent in va.tiles():
-            assert agent.coord == (r, c)
-            assert agent.yaw_turns == yaws.get((r, c), 0), (r, c)
-            assert agent.root == fp.tile_address(0, 0)
+            assert agent.state.coord == (r, c)
+            assert agent.state.yaw_turns == yaws.get((r, c), 0), (r, c)
+            assert agent.state.root == fp.tile_address(0, 0)
         # Every tile reported its neighbours to the host once assigned.
         reports = {x.src: x.body for x in host.inbox if isinstance(x.body, m.NeighbourReport)}
         assert set(reports) == {fp.tile_address(r, c) for r in range(rows) for c in range(cols)}
@@ -50,7 +50,7 @@ async def test_rotated_tile_hears_west_neighbour_on_its_north_port() -> None:
     async with VirtualArray(1, 2, _config(1, 2, {(0, 1): 1})) as va, Host(va.host) as host:
         await enumerate_array(host, 1, 2)
         east = va.agent(0, 1)
-        assert east.yaw_turns == 1
+        assert east.state.yaw_turns == 1
         report = await host.request(m.GetNeighbours(), fp.tile_address(0, 1))
         body = report.body
         assert isinstance(body, m.NeighbourReport)
@@ -79,9 +79,9 @@ async def test_miswired_assign_is_reported_not_obeyed() -> None:
             hops=1,
             hop_limit=1,
         )
-        east._on_message(east.ports[fp.Port.W], bogus, asyncio.get_running_loop().time())
-        assert east.coord == (0, 1)
-        assert east.ports[fp.Port.W].miswired
+        east._on_message(east.state.ports[fp.Port.W], bogus, asyncio.get_running_loop().time())
+        assert east.state.coord == (0, 1)
+        assert east.state.ports[fp.Port.W].miswired
 
 
 async def test_restarted_tile_is_enumerated_again_by_its_neighbours() -> None:
@@ -91,7 +91,7 @@ async def test_restarted_tile_is_enumerated_again_by_its_neighbours() -> None:
         await asyncio.sleep(0.5)
         va.restart((1, 1))
         await asyncio.sleep(0.5)
-        assert va.agent(1, 1).coord == (1, 1)
+        assert va.agent(1, 1).state.coord == (1, 1)
         pong = await host.request(m.Ping(5), fp.tile_address(1, 1))
         assert isinstance(pong.body, m.Pong)
         assert pong.body.nonce == 5

@@ -34,7 +34,7 @@ def _rotated_pair() -> VirtualArrayConfig:
 
 
 async def _settle(agent: TileAgent, extra: float = 1.0) -> None:
-    gen = agent.generator
+    gen = agent.state.generator
     assert gen is not None
     await asyncio.sleep(max(0.0, gen.arrival_time() - asyncio.get_running_loop().time()) + extra)
 
@@ -57,7 +57,7 @@ async def test_set_pose_is_reached_in_the_tile_frame(tile: tuple[int, int]) -> N
         )
         await _settle(agent)
         # IK in the tile's own frame: δ_tile = δ_array − yaw.
-        expected = joint_angles_from_pose(sent.delta - agent.yaw, sent.phi, sent.r).theta
+        expected = joint_angles_from_pose(sent.delta - agent.state.yaw, sent.phi, sent.r).theta
         measured = agent.driver.read_angles(asyncio.get_running_loop().time())
         assert np.all(np.abs(measured - expected) <= 2 * ENCODER_LSB), (measured, expected)
         state = (await host.request(m.GetState(), fp.tile_address(*tile))).body
@@ -75,7 +75,7 @@ async def test_unreachable_pose_is_rejected_and_nothing_moves() -> None:
     async with VirtualArray(1, 1) as va, Host(va.host) as host:
         await enumerate_array(host, 1, 1)
         agent = va.agent(0, 0)
-        before = agent.generator.target.copy()  # type: ignore[union-attr]
+        before = agent.state.generator.target.copy()  # type: ignore[union-attr]
         reply = await host.request(m.SetPose(0.0, 5 * math.pi / 36, 90.0), T00)
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.UNREACHABLE_POSE
@@ -83,8 +83,8 @@ async def test_unreachable_pose_is_rejected_and_nothing_moves() -> None:
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.UNREACHABLE_POSE
         await asyncio.sleep(0.2)
-        assert np.array_equal(agent.generator.target, before)  # type: ignore[union-attr]
-        assert not agent.setpoint.moving  # type: ignore[union-attr]
+        assert np.array_equal(agent.state.generator.target, before)  # type: ignore[union-attr]
+        assert not agent.state.setpoint.moving  # type: ignore[union-attr]
 
 
 @pytest.mark.parametrize("tile", [(0, 0), (0, 1)])
@@ -101,9 +101,9 @@ async def test_saturation_keeps_delta_and_r_and_lowers_phi(tile: tuple[int, int]
         assert 0.0 < body.phi < req.phi
         agent = va.agent(*tile)
         # The reported pose is reachable in the tile frame and is what the motors go to.
-        sol = joint_angles_from_pose(body.delta - agent.yaw, body.phi, body.r)
+        sol = joint_angles_from_pose(body.delta - agent.state.yaw, body.phi, body.r)
         assert bool(sol.ok)
-        assert np.allclose(agent.generator.target, sol.theta, atol=1e-5)  # type: ignore[union-attr]
+        assert np.allclose(agent.state.generator.target, sol.theta, atol=1e-5)  # type: ignore[union-attr]
         state = (await host.request(m.GetState(), fp.tile_address(*tile))).body
         assert isinstance(state, m.StateReport)
         assert state.faults & Fault.SATURATED
@@ -119,7 +119,7 @@ async def test_joint_angles_outside_limits_are_rejected() -> None:
         reply = await host.request(m.SetJointAngles((0.5, 0.6, 0.7)), T00)
         assert isinstance(reply.body, m.Ack)
         await _settle(va.agent(0, 0))
-        measured = va.agent(0, 0).measured
+        measured = va.agent(0, 0).state.measured
         assert np.all(
             np.abs(measured - np.array(m.SetJointAngles((0.5, 0.6, 0.7)).theta)) <= 2 * ENCODER_LSB
         )
@@ -131,17 +131,17 @@ async def test_duplicate_seq_is_executed_once_and_acked_again(faulty: bool) -> N
     async with VirtualArray(1, 1, cfg) as va, Host(va.host) as host:
         await enumerate_array(host, 1, 1)
         agent = va.agent(0, 0)
-        before = agent.executed
+        before = agent.state.counters.executed
         first = await host.request(m.SetPose(0.0, 0.1, 95.0), T00, seq=4242)
         again = await host.request(
             m.SetPose(0.0, 0.1, 95.0), T00, seq=4242, flags=Flags.ACK_REQUESTED | Flags.RETRANSMIT
         )
         assert first.body == again.body
-        assert agent.executed - before == (2 if faulty else 1)
+        assert agent.state.counters.executed - before == (2 if faulty else 1)
         state = (await host.request(m.GetState(), T00)).body
         assert isinstance(state, m.StateReport)
         # The report counts what ran before it; GetState itself is counted after.
-        assert state.executed + 1 == agent.executed
+        assert state.executed + 1 == agent.state.counters.executed
 
 
 async def test_other_request_reusing_a_seq_is_executed_not_answered_from_the_cache() -> None:
@@ -149,13 +149,13 @@ async def test_other_request_reusing_a_seq_is_executed_not_answered_from_the_cac
     async with VirtualArray(1, 1) as va, Host(va.host) as host:
         await enumerate_array(host, 1, 1)
         agent = va.agent(0, 0)
-        before = agent.executed
+        before = agent.state.counters.executed
         first = await host.request(m.SetPose(0.0, 0.1, 95.0), T00, seq=777)
         assert not isinstance(first.body, (m.StateReport, m.Nack))
         state = await host.request(m.GetState(), T00, seq=777)
         assert isinstance(state.body, m.StateReport)
         assert state.body.executed == before + 1
-        assert agent.executed - before == 2
+        assert agent.state.counters.executed - before == 2
         assert agent.counters.duplicates == 0
         # Same type, different body: also a new request.
         pong = await host.request(m.Ping(1), T00, seq=778)
@@ -166,12 +166,12 @@ async def test_other_request_reusing_a_seq_is_executed_not_answered_from_the_cac
         assert pong.body.nonce == 2
         # The replacing request is itself de-duplicated: its retransmission is answered
         # with its own reply, and runs once.
-        ran = agent.executed
+        ran = agent.state.counters.executed
         again = await host.request(
             m.Ping(2), T00, seq=778, flags=Flags.ACK_REQUESTED | Flags.RETRANSMIT
         )
         assert again.body == pong.body
-        assert agent.executed == ran
+        assert agent.state.counters.executed == ran
         assert agent.counters.duplicates == 1
 
 
@@ -187,12 +187,12 @@ async def test_heartbeat_loss_puts_the_tile_in_latched_safe_hold(never_latch: bo
         await host.send(m.Heartbeat(), fp.BROADCAST)
         await host.request(m.SetPose(0.0, 0.0, 60.0), T00)
         await asyncio.sleep(0.3)
-        assert agent.setpoint.moving  # type: ignore[union-attr]
+        assert agent.state.setpoint.moving  # type: ignore[union-attr]
         await asyncio.sleep(0.3)  # > 0.5 s since the heartbeat: trips mid-move
         assert agent.watchdog.latched
         assert agent.mode is TileMode.SAFE_HOLD
-        held = agent.generator.target.copy()  # type: ignore[union-attr]
-        measured_at_trip = agent.measured.copy()
+        held = agent.state.generator.target.copy()  # type: ignore[union-attr]
+        measured_at_trip = agent.state.measured.copy()
         assert np.all(np.abs(held - measured_at_trip) < 0.05)
         # Heartbeats alone do not clear the latch; motion is refused.
         await host.send(m.Heartbeat(), fp.BROADCAST)
@@ -203,7 +203,7 @@ async def test_heartbeat_loss_puts_the_tile_in_latched_safe_hold(never_latch: bo
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.LATCHED
         await asyncio.sleep(1.0)
-        moved = np.abs(agent.measured - held).max()
+        moved = np.abs(agent.state.measured - held).max()
         assert moved < 3 * ENCODER_LSB
         state = (await host.request(m.GetState(), T00)).body
         assert isinstance(state, m.StateReport)
@@ -224,20 +224,20 @@ async def test_emergency_stop_decelerates_within_acc_max_and_latches() -> None:
 
         def recording_tick(now: float) -> None:
             original(now)
-            sp = agent.setpoint
+            sp = agent.state.setpoint
             assert sp is not None
             trace.append((now, sp.theta.copy(), sp.velocity_ff.copy()))
 
         agent._tick = recording_tick  # type: ignore[method-assign]
         await host.request(m.SetPose(0.0, 0.0, 20.0), T00)
         await asyncio.sleep(0.4)
-        assert np.abs(agent.setpoint.velocity_ff).max() > 1.0  # type: ignore[union-attr]
+        assert np.abs(agent.state.setpoint.velocity_ff).max() > 1.0  # type: ignore[union-attr]
         assert isinstance((await host.request(m.EmergencyStop(), T00)).body, m.Ack)
         await asyncio.sleep(3.0)
-        acc = agent.tile.acc_max
+        acc = agent.state.tile.acc_max
         for (_, _, v0), (_, _, v1) in itertools.pairwise(trace):
             assert np.abs(v1 - v0).max() <= acc * period + 1e-9
-        assert not agent.setpoint.moving
+        assert not agent.state.setpoint.moving
         assert agent.mode is TileMode.ESTOP
         reply = await host.request(m.SetPose(0.0, 0.0, 90.0), T00)
         assert isinstance(reply.body, m.Nack)
@@ -269,11 +269,11 @@ async def test_state_right_after_arrival_reports_the_arrived_pose() -> None:
         agent = va.agent(0, 0)
         loop = asyncio.get_running_loop()
         # Start a short move just after a housekeeping pass, so none runs during it.
-        await asyncio.sleep(agent._next_housekeeping - loop.time() + 0.01)
+        await asyncio.sleep(agent.state.next_housekeeping - loop.time() + 0.01)
         await host.request(m.SetPose(0.0, 0.0, 93.0), T00)
-        arrival = agent.generator.arrival_time()  # type: ignore[union-attr]
+        arrival = agent.state.generator.arrival_time()  # type: ignore[union-attr]
         await asyncio.sleep(arrival - loop.time() + 0.1)  # + the motor settling
-        assert loop.time() < agent._next_housekeeping
+        assert loop.time() < agent.state.next_housekeeping
         state = (await host.request(m.GetState(), T00)).body
         assert isinstance(state, m.StateReport)
         assert math.isclose(state.r, 93.0, abs_tol=0.3)
@@ -287,9 +287,9 @@ async def test_cancelling_run_mid_move_leaves_the_motors_holding() -> None:
         task = tg.create_task(agent.run())
         await asyncio.sleep(0.05)
         target = joint_angles_from_pose(0.0, 0.0, 30.0).theta
-        agent.generator.move_to(target, 0.05)  # type: ignore[union-attr]
+        agent.state.generator.move_to(target, 0.05)  # type: ignore[union-attr]
         await asyncio.sleep(0.3)
-        assert agent.setpoint.moving  # type: ignore[union-attr]
+        assert agent.state.setpoint.moving  # type: ignore[union-attr]
         task.cancel()
     assert task.cancelled()
     now = asyncio.get_running_loop().time()

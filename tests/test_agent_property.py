@@ -50,7 +50,7 @@ class _LimitCheckingDriver(SimMotorDriver):
     def command(self, theta: np.ndarray, velocity_ff: np.ndarray, now: float) -> None:
         agent = self.agent
         assert agent is not None
-        lo, hi = agent.tile.theta_min, agent.tile.theta_max
+        lo, hi = agent.state.tile.theta_min, agent.state.tile.theta_max
         if not (
             np.all(np.isfinite(theta)) and theta.min() >= lo - 1e-9 and theta.max() <= hi + 1e-9
         ):
@@ -67,7 +67,7 @@ async def _run(stream: list[tuple[float, m.Body]]) -> list[tuple[float, list[flo
     async with asyncio.TaskGroup() as tg:
         tg.create_task(agent.run())
         await asyncio.sleep(0.01)
-        usb = agent.ports[fp.Port.USB]
+        usb = agent.state.ports[fp.Port.USB]
         for seq, (delay, body) in enumerate(stream, start=1):
             await asyncio.sleep(delay)
             msg = fp.Message(body, seq=seq, src=fp.HOST, dst=fp.LOCAL, flags=Flags.ACK_REQUESTED)
@@ -126,14 +126,14 @@ async def _bombard(frames: list[tuple[object, ...]]) -> tuple[TileAgent, list[ob
                 hops=hops,  # type: ignore[arg-type]
                 hop_limit=hop_limit,  # type: ignore[arg-type]
             )
-            agent._on_message(agent.ports[port], msg, asyncio.get_running_loop().time())  # type: ignore[index]
+            agent._on_message(agent.state.ports[port], msg, asyncio.get_running_loop().time())  # type: ignore[index]
         await asyncio.sleep(0.5)
         errors = [a.counters.handler_errors for _, a in va.tiles()]
         limits = []
         for _, a in va.tiles():
-            theta = a.setpoint.theta  # type: ignore[union-attr]
-            limits.append(bool(theta.min() >= a.tile.theta_min - 1e-9))
-            limits.append(bool(theta.max() <= a.tile.theta_max + 1e-9))
+            theta = a.state.setpoint.theta  # type: ignore[union-attr]
+            limits.append(bool(theta.min() >= a.state.tile.theta_min - 1e-9))
+            limits.append(bool(theta.max() <= a.state.tile.theta_max + 1e-9))
         return agent, [errors, limits]
 
 

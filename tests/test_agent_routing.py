@@ -32,17 +32,17 @@ async def test_forwarding_reaches_the_far_corner() -> None:
         assert reply.body.request_hops == 6
         assert reply.src == far
         # Every tile on the way forwarded, none executed it.
-        assert va.agent(3, 3).executed >= 1
+        assert va.agent(3, 3).state.counters.executed >= 1
         assert all(a.counters.route_drops == 0 for _, a in va.tiles())
 
 
 async def test_broadcast_reaches_every_tile_exactly_once() -> None:
     async with VirtualArray(4, 4) as va, Host(va.host) as host:
         await enumerate_array(host, 4, 4)
-        before = {rc: a.executed for rc, a in va.tiles()}
+        before = {rc: a.state.counters.executed for rc, a in va.tiles()}
         await host.send(m.Ping(1), fp.BROADCAST)
         await asyncio.sleep(0.1)
-        after = {rc: a.executed for rc, a in va.tiles()}
+        after = {rc: a.state.counters.executed for rc, a in va.tiles()}
         assert all(after[rc] - before[rc] == 1 for rc in before), (before, after)
         # The grid has loops: interior tiles saw copies and dropped them.
         assert sum(a.counters.flood_duplicates for _, a in va.tiles()) > 0
@@ -56,16 +56,16 @@ async def test_every_tile_is_reached_with_a_link_cut() -> None:
         va.cut((0, 0), (0, 1))
         va.cut((1, 2), (2, 2))
         await asyncio.sleep(LINK_DOWN_WAIT)
-        assert fp.Port.E not in va.agent(0, 0)._links_up
+        assert fp.Port.E not in va.agent(0, 0).state.links_up
         for r in range(4):
             for c in range(4):
                 reply = await host.request(m.Ping(r * 4 + c), fp.tile_address(r, c))
                 assert isinstance(reply.body, m.Pong)
                 assert reply.body.nonce == r * 4 + c
-        before = {rc: a.executed for rc, a in va.tiles()}
+        before = {rc: a.state.counters.executed for rc, a in va.tiles()}
         await host.send(m.Heartbeat(), fp.BROADCAST)
         await asyncio.sleep(0.1)
-        assert all(a.executed - before[rc] == 1 for rc, a in va.tiles())
+        assert all(a.state.counters.executed - before[rc] == 1 for rc, a in va.tiles())
 
 
 async def test_link_disable_reroutes_like_a_cut() -> None:
@@ -131,7 +131,7 @@ async def test_version_mismatch_and_unknown_type_are_nacked() -> None:
         await asyncio.sleep(0.05)
         assert host.replies[77][0].body.code is NackCode.VERSION_MISMATCH  # type: ignore[attr-defined]
         assert host.replies[78][0].body.code is NackCode.UNKNOWN_TYPE  # type: ignore[attr-defined]
-        counts = dict(zip(fp.ERROR_KINDS, va.agent(0, 0).decode_error_counts(), strict=True))
+        counts = dict(zip(fp.ERROR_KINDS, va.agent(0, 0).state.decode_error_counts(), strict=True))
         assert counts["bad_version"] == 1
         assert counts["unknown_type"] == 1
 
@@ -149,7 +149,7 @@ async def test_bad_crc_frames_are_ignored_and_counted(faulty: bool) -> None:
             frame[-2] = 0x55
         await va.host.send(bytes(frame))
         await asyncio.sleep(0.05)
-        crc = va.agent(0, 0).decode_error_counts()[fp.ERROR_KINDS.index("crc")]
+        crc = va.agent(0, 0).state.decode_error_counts()[fp.ERROR_KINDS.index("crc")]
         assert crc == 1
         assert (50 in host.replies) is faulty
 
@@ -170,7 +170,7 @@ async def test_acked_commands_arrive_once_at_1e4_byte_error_rate() -> None:
     cfg = VirtualArrayConfig(faults=FaultModel(byte_corrupt_rate=1e-4), seed=7)
     async with VirtualArray(4, 4, cfg) as va, Host(va.host) as host:
         await enumerate_array(host, 4, 4, settle=0.5)
-        before = sum(a.executed for _, a in va.tiles())
+        before = sum(a.state.counters.executed for _, a in va.tiles())
         for i in range(150):
             rc = (i * 7 % 4, i * 3 % 4)
             reply = await host.request(
@@ -178,10 +178,10 @@ async def test_acked_commands_arrive_once_at_1e4_byte_error_rate() -> None:
             )
             assert isinstance(reply.body, m.PoseTaken)
         # Every acked command ran exactly once, retransmissions included.
-        assert sum(a.executed for _, a in va.tiles()) - before == 150
+        assert sum(a.state.counters.executed for _, a in va.tiles()) - before == 150
         assert va.bus.counters().bytes_corrupted > 0
         crc_errors = sum(
-            a.decode_error_counts()[fp.ERROR_KINDS.index("crc")] for _, a in va.tiles()
+            a.state.decode_error_counts()[fp.ERROR_KINDS.index("crc")] for _, a in va.tiles()
         )
         assert crc_errors > 0
 
@@ -204,10 +204,10 @@ async def test_link_state_look_ahead_avoids_a_dead_end_at_the_edge() -> None:
     """2×3, cut (0,2)–(1,2): X-first from the root would dead-end at (0,2)."""
     async with VirtualArray(2, 3) as va, Host(va.host) as host:
         await enumerate_array(host, 2, 3)
-        assert va.agent(0, 1)._ctx.neighbour_links  # LinkState heard from neighbours
+        assert va.agent(0, 1).state.route.neighbour_links  # LinkState heard from neighbours
         va.cut((0, 2), (1, 2))
         await asyncio.sleep(LINK_DOWN_WAIT)
-        assert va.agent(0, 1)._ctx.neighbour_links[fp.Port.E] == frozenset({fp.Port.W})
+        assert va.agent(0, 1).state.route.neighbour_links[fp.Port.E] == frozenset({fp.Port.W})
         reply = await host.request(m.Ping(12), fp.tile_address(1, 2))
         assert isinstance(reply.body, m.Pong)
         assert reply.body.request_hops == 3  # E, S, E: (0,2) skipped by the look-ahead

@@ -6,20 +6,35 @@ import asyncio
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from agent_harness import Host, enumerate_array
 
 import firmware_proto as fp
 from firmware_proto import messages as m
 from firmware_proto.budget import max_stream_rate_hz
-from firmware_proto.enums import ConfigKey
+from firmware_proto.enums import ConfigKey, NackCode, TileMode
+from sim.motors import SimMotorDriver, SimMotors
 from sim.virtual_array import VirtualArray
-from tilenet.agent import AgentConfig, JsonFileStore, MemoryStore, StoreError
+from tilenet.agent import (
+    NO_FAULTS,
+    AgentConfig,
+    AgentFaults,
+    JsonFileStore,
+    MemoryStore,
+    StoreError,
+    TileAgent,
+)
 from tilenet.agent.config import initial_variables
 from tilenet.agent.ports import PortState
+from tilenet.agent.receive import deliver
+from tilenet.agent.setpoint_loop import watchdog_trip
 from tilenet.agent.streaming import StreamPacer, stream_rate_cap
+from tilenet.agent.table import HANDLERS
 from tilenet.agent.watchdog import HeartbeatWatchdog
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
+from tilenet.kinematics import joint_angles_from_pose
 
 
 def test_watchdog_is_armed_by_the_first_heartbeat_and_latches() -> None:
@@ -31,7 +46,7 @@ def test_watchdog_is_armed_by_the_first_heartbeat_and_latches() -> None:
     assert wd.latched
     assert wd.trips == 1
     assert not wd.check(2.0)  # trips once
-    assert not wd.feed(2.1)  # heartbeats do not clear the latch
+    wd.feed(2.1)  # heartbeats do not clear the latch
     assert wd.latched
     wd.resume()
     assert not wd.latched
@@ -39,12 +54,107 @@ def test_watchdog_is_armed_by_the_first_heartbeat_and_latches() -> None:
     assert not wd.check(10.0)
 
 
-def test_never_latch_watchdog_clears_on_the_next_heartbeat() -> None:
-    wd = HeartbeatWatchdog(0.5, never_latch=True)
-    wd.feed(0.0)
-    assert wd.check(0.6)
-    assert wd.feed(0.7)
-    assert not wd.latched
+class _SilentLink(fp.link.Link):  # type: ignore[misc]
+    """A Link nothing is read from or written to: frames stay in the port's queue."""
+
+    url = "silent://"
+
+    async def send(self, frame: bytes) -> None: ...
+    async def receive(self) -> bytes:
+        return b""
+
+    async def close(self) -> None: ...
+    @property
+    def is_open(self) -> bool:
+        return True
+
+
+def _booted_agent(faults: AgentFaults = NO_FAULTS) -> TileAgent:
+    """A tile with a USB port only, booted at t = 0 without an event loop (the core only)."""
+    start = joint_angles_from_pose(*NEUTRAL_POSE).theta
+    driver = SimMotorDriver(SimMotors(3, start_angles=start))
+    agent = TileAgent({fp.Port.USB: _SilentLink()}, driver, faults=faults)
+    agent.boot(0.0)
+    return agent
+
+
+def _queued(ps: PortState) -> list[fp.Message]:
+    return [x for x in fp.Decoder().feed(b"".join(ps.tx_queue)) if isinstance(x, fp.Message)]
+
+
+def _heartbeat(seq: int) -> fp.Message:
+    return fp.Message(m.Heartbeat(), seq=seq, src=fp.HOST, dst=fp.BROADCAST)
+
+
+@pytest.mark.parametrize("faulty", [False, True])
+def test_heartbeat_handler_keeps_the_latch_unless_the_fault_wraps_it(faulty: bool) -> None:
+    # One handler called straight from the table: no event loop, no links.
+    agent = _booted_agent(AgentFaults(never_latch_heartbeat=faulty))
+    ctx, st = agent.ctx, agent.state
+    usb = st.ports[fp.Port.USB]
+    heartbeat = ctx.handlers[m.Heartbeat]
+    assert (heartbeat is HANDLERS[m.Heartbeat]) is not faulty
+    assert heartbeat(ctx, _heartbeat(1), usb, 0.0) is None
+    assert st.watchdog.armed
+    assert st.watchdog.check(0.6)  # no heartbeat for longer than the 0.5 s timeout
+    watchdog_trip(ctx, 0.6)
+    assert st.mode is TileMode.SAFE_HOLD
+    heartbeat(ctx, _heartbeat(2), usb, 0.7)
+    # The conforming tile stays latched until Resume; the faulty one forgot to latch.
+    assert st.watchdog.latched is not faulty
+    assert (st.mode is TileMode.SAFE_HOLD) is not faulty
+    assert st.latched is not faulty
+
+
+def test_a_motion_request_while_latched_is_nacked_without_moving() -> None:
+    agent = _booted_agent()
+    st = agent.state
+    usb = st.ports[fp.Port.USB]
+    st.watchdog.feed(0.0)
+    assert st.watchdog.check(1.0)
+    target = st.generator.target.copy()  # type: ignore[union-attr]
+    msg = fp.Message(
+        m.SetJointAngles((0.2, 0.2, 0.2)),
+        seq=7,
+        src=fp.HOST,
+        dst=fp.LOCAL,
+        flags=fp.Flags.ACK_REQUESTED,
+    )
+    deliver(agent.ctx, usb, msg, 1.0)
+    assert st.counters.refused == 1
+    assert st.counters.executed == 0
+    assert np.array_equal(st.generator.target, target)  # type: ignore[union-attr]
+    (reply,) = _queued(usb)
+    assert reply.seq == 7
+    assert reply.dst == fp.HOST
+    assert reply.flags & fp.Flags.RESPONSE
+    assert reply.body == m.Nack(m.SetJointAngles.TYPE, NackCode.LATCHED, 0, 0)
+
+
+@pytest.mark.parametrize(
+    ("body", "flags", "answer"),
+    [
+        (m.Ping(5), fp.Flags.NONE, m.Pong(5, 0)),  # a query is answered without the flag
+        (m.Ping(5), fp.Flags.ACK_REQUESTED, m.Pong(5, 0)),
+        (m.Hold(), fp.Flags.NONE, None),  # a command without the flag: silence
+        (m.Hold(), fp.Flags.ACK_REQUESTED, m.Ack(m.Hold.TYPE, 0)),
+        (m.SetJointAngles((0.3, 0.3, 0.3)), fp.Flags.NONE, None),
+        (m.Commit(99, 0), fp.Flags.NONE, m.Nack(m.Commit.TYPE, NackCode.NO_STAGED_MOVE, 0, 99)),
+    ],
+)
+def test_the_answer_follows_the_flag_rule(
+    body: m.Body, flags: fp.Flags, answer: m.Body | None
+) -> None:
+    agent = _booted_agent()
+    usb = agent.state.ports[fp.Port.USB]
+    deliver(agent.ctx, usb, fp.Message(body, seq=3, src=fp.HOST, dst=fp.LOCAL, flags=flags), 0.0)
+    assert [r.body for r in _queued(usb)] == ([] if answer is None else [answer])
+    usb.tx_queue.clear()
+    # The same request broadcast is executed (or refused) but never answered.
+    deliver(
+        agent.ctx, usb, fp.Message(body, seq=4, src=fp.HOST, dst=fp.BROADCAST, flags=flags), 0.0
+    )
+    assert _queued(usb) == []
 
 
 def test_watchdog_rejects_a_non_positive_timeout() -> None:

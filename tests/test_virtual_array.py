@@ -80,7 +80,7 @@ async def test_enumeration_finds_a_4x4_with_one_tile_rotated_a_quarter_turn() ->
         assert taken.delta == pytest.approx(0.4, abs=1e-6)
         assert pose[:2] == pytest.approx([0.4, 0.25], abs=2e-3)  # rad: a few encoder counts
         assert pose[2] == pytest.approx(100.0, abs=0.1)  # mm
-        assert va.agent(1, 2).yaw_turns == 1
+        assert va.agent(1, 2).state.yaw_turns == 1
 
 
 @virtual_time
@@ -119,7 +119,7 @@ async def test_acked_commands_all_arrive_once_at_1e4_byte_error_rate_on_every_li
         client = ArrayClient(session, grid=(4, 4))
         await client.enumerate()
         await asyncio.sleep(0.3)
-        before = {rc: a.executed for rc, a in va.tiles()}
+        before = {rc: a.state.counters.executed for rc, a in va.tiles()}
         sent: dict[Coord, int] = dict.fromkeys(before, 0)
         for i in range(240):
             rc = (int(rng.integers(4)), int(rng.integers(4)))
@@ -131,7 +131,7 @@ async def test_acked_commands_all_arrive_once_at_1e4_byte_error_rate_on_every_li
             else:
                 await client.vibrate(rc, amplitude=0.0)
             sent[rc] += 1
-        after = {rc: a.executed for rc, a in va.tiles()}
+        after = {rc: a.state.counters.executed for rc, a in va.tiles()}
         # Every command acked (no exception above) and executed exactly once per tile,
         # retransmissions included; the faults were real and did cost retries.
         assert {rc: after[rc] - before[rc] for rc in after} == sent
@@ -244,7 +244,7 @@ async def test_usb_on_another_tile_and_stage_commit_through_the_client() -> None
         await client.commit(batch, start_delay_us=20_000)
         await asyncio.sleep(2.5)
         assert va.poses()[..., 2] == pytest.approx(np.full((3, 3), 70.0), abs=0.2)
-        starts = [a.last_commit_start for _, a in va.tiles()]
+        starts = [a.state.last_commit_start for _, a in va.tiles()]
         assert None not in starts
         assert max(starts) - min(starts) < 1e-4
 

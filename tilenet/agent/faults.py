@@ -1,35 +1,202 @@
 """Deliberate misbehaviours, for proving that the conformance suite can fail.
 
-A correct agent runs with :data:`NO_FAULTS`. Each flag turns one firmware rule
-off, at the one decision point where that rule is applied, so the conformance
-suite's self-test can show that the matching case catches it:
+A correct agent runs with :data:`NO_FAULTS`. Each flag breaks one firmware rule
+by **wrapping** a part of the agent — a port's receiver, port I/O, the reply
+cache or the handler table — never by a branch in the core (the receive path,
+the handlers, the Motion service and the setpoint loop know nothing of faults):
 
-* ``accept_bad_crc`` — frames whose integrity check fails are executed anyway
-  (a receiver that ignores CRC errors).
-* ``execute_duplicates`` — a retransmitted command (same source and sequence)
-  is executed again instead of being acked from the de-duplication cache.
-* ``replay_other_requests`` — the de-duplication cache is keyed on (source,
-  sequence) alone: a different request reusing a seq inside the window is
-  answered with the old cached reply and not executed (the tile's behaviour
-  before the cache compared the request).
-* ``forward_to_arrival_port`` — a forwarded frame (unicast or broadcast, USB
-  arrival included) is also sent back out of the port it arrived on (breaks
-  "never back out of the arrival port"); once per (src, seq) per tile, so the
-  fault shows without turning into a forwarding storm.
-* ``never_latch_heartbeat`` — heartbeat loss puts the tile in safe hold, but
-  the next heartbeat clears it without a resume (the watchdog does not latch).
+=========================  ===========================================================
+flag                       what is wrapped, and the rule it breaks
+=========================  ===========================================================
+``accept_bad_crc``         each port's decoder (:class:`CrcBlindDecoder`): a frame whose
+                           CRC fails is repaired and handed on as intact, so it is
+                           executed (a receiver that ignores CRC errors)
+``execute_duplicates``     the reply cache (:class:`ForgetfulReplyCache`) never reports
+                           a retransmission, so it runs again; and the receive entry
+                           (:func:`redelivering`) delivers a broadcast's duplicate copies
+                           again (they are still flooded once)
+``replay_other_requests``  the reply cache (:class:`SeqOnlyReplyCache`) keys on (src,
+                           seq) alone: a different request reusing a seq inside the
+                           window is answered with the old cached reply, not executed
+``forward_to_arrival_port``  port I/O (:class:`EchoingNetwork`): a forwarded frame
+                           (unicast or broadcast, USB arrival included) also goes back
+                           out of the port it came in on — once per (src, seq) per
+                           tile, so it shows without a forwarding storm
+``never_latch_heartbeat``  the Heartbeat entry of the handler table
+                           (:func:`never_latching`): heartbeat loss still puts the tile
+                           in safe hold, but the next heartbeat clears the latch
+=========================  ===========================================================
+
+:class:`AgentFaults` builds each part for the agent (a conforming part when its
+flag is off), so the agent's construction has no fault branch either.
 """
 
 from __future__ import annotations
 
+import asyncio
+import zlib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
-__all__ = ["NO_FAULTS", "AgentFaults"]
+from firmware_proto import messages as m
+from firmware_proto.addresses import Port
+from firmware_proto.cobs import cobs_decode, cobs_encode
+from firmware_proto.codec import MIN_DECODED_BYTES, Decoder, decode_frame
+from firmware_proto.dedup import DedupCache
+from firmware_proto.errors import CobsError, CrcError, ProtocolError
+from firmware_proto.header import Header
+from firmware_proto.messages import Message
+from tilenet.agent.context import AgentContext, Handler, Reply
+from tilenet.agent.network import Network
+from tilenet.agent.ports import PortState
+from tilenet.agent.receive import deliver
+from tilenet.agent.reply_cache import ReplyCache
+from tilenet.agent.state import AgentCounters, AgentState
+
+__all__ = [
+    "NO_FAULTS",
+    "AgentFaults",
+    "CrcBlindDecoder",
+    "EchoingNetwork",
+    "ForgetfulReplyCache",
+    "Receive",
+    "SeqOnlyReplyCache",
+    "never_latching",
+    "redelivering",
+]
+
+#: ``receive(ctx, port, msg, now)``: the receive path's entry for one decoded frame.
+Receive = Callable[[AgentContext, PortState, Message, float], None]
+
+
+# --------------------------------------------------------------------------- port RX
+
+
+class CrcBlindDecoder(Decoder):
+    """accept_bad_crc: a port decoder that repairs failed CRCs (counted as accepted)."""
+
+    __slots__ = ("_counters",)
+
+    def __init__(self, counters: AgentCounters) -> None:
+        super().__init__()
+        self._counters = counters
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[Message | ProtocolError]:
+        out: list[Message | ProtocolError] = []
+        for item in super().feed(data):
+            out.append(item)  # the CRC error stays counted by the decoder
+            if isinstance(item, CrcError):
+                repaired = _repair_crc(item.frame)
+                if repaired is not None:
+                    self._counters.bad_crc_accepted += 1
+                    out.append(repaired)
+        return out
+
+
+def _repair_crc(frame: bytes) -> Message | None:
+    try:
+        raw = bytearray(cobs_decode(frame))
+    except CobsError:
+        return None
+    if len(raw) < MIN_DECODED_BYTES:
+        return None
+    raw[-4:] = zlib.crc32(bytes(raw[:-4])).to_bytes(4, "little")
+    result = decode_frame(cobs_encode(bytes(raw)))
+    return result if isinstance(result, Message) else None
+
+
+# --------------------------------------------------------------------------- port TX
+
+
+class EchoingNetwork(Network):
+    """forward_to_arrival_port: forwarding also sends a frame back where it came from."""
+
+    __slots__ = ("_echoed",)
+
+    def __init__(self, st: AgentState) -> None:
+        super().__init__(st)
+        self._echoed = DedupCache[None](st.config.dedup_entries)
+
+    def forward(self, msg: Message, directions: tuple[Port, ...], arrival: Port | None) -> None:
+        super().forward(msg, self._and_back(msg.src, msg.seq, directions, arrival), arrival)
+
+    def forward_frame(
+        self, frame: bytes, header: Header, directions: tuple[Port, ...], arrival: Port | None
+    ) -> None:
+        targets = self._and_back(header.src, header.seq, directions, arrival)
+        super().forward_frame(frame, header, targets, arrival)
+
+    def _and_back(
+        self, src: int, seq: int, directions: tuple[Port, ...], arrival: Port | None
+    ) -> tuple[Port, ...]:
+        if arrival is None or arrival in directions:
+            return directions
+        if self._echoed.seen(src, seq, asyncio.get_running_loop().time()):
+            return directions
+        return (*directions, arrival)
+
+
+# --------------------------------------------------------------------------- reply cache
+
+
+class ForgetfulReplyCache(ReplyCache):
+    """execute_duplicates: every retransmission looks new, so it is executed again."""
+
+    __slots__ = ()
+
+    def lookup(self, msg: Message, now: float) -> tuple[bool, m.Body | None]:
+        super().lookup(msg, now)
+        return False, None
+
+
+class SeqOnlyReplyCache(ReplyCache):
+    """replay_other_requests: (src, seq) alone makes a retransmission."""
+
+    __slots__ = ()
+
+    def request_key(self, msg: Message) -> object:
+        return None
+
+
+# --------------------------------------------------------------------------- receive, handlers
+
+
+def redelivering(receive: Receive) -> Receive:
+    """execute_duplicates: ``receive``, and a broadcast's duplicate copy is delivered again."""
+
+    def on_message(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
+        before = ctx.st.counters.flood_duplicates
+        receive(ctx, ps, msg, now)
+        if ctx.st.counters.flood_duplicates != before:
+            deliver(ctx, ps, msg, now)
+
+    return on_message
+
+
+def never_latching(handler: Handler) -> Handler:
+    """never_latch_heartbeat: the Heartbeat handler, then the watchdog latch is cleared."""
+
+    def handle(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+        reply = handler(ctx, msg, ps, now)
+        wd = ctx.st.watchdog
+        if wd.latched:
+            wd.latched = False
+            ctx.st.safe_hold = False
+        return reply
+
+    return handle
+
+
+# --------------------------------------------------------------------------- the selection
 
 
 @dataclass(frozen=True, slots=True)
 class AgentFaults:
-    """Which firmware rules to break; all ``False`` is a conforming agent."""
+    """Which firmware rules to break; all ``False`` is a conforming agent.
+
+    The methods build the agent's parts accordingly (see the module docstring).
+    """
 
     accept_bad_crc: bool = False
     execute_duplicates: bool = False
@@ -47,6 +214,34 @@ class AgentFaults:
             or self.forward_to_arrival_port
             or self.never_latch_heartbeat
         )
+
+    def decoder(self, counters: AgentCounters) -> Decoder:
+        """A port's frame decoder."""
+        return CrcBlindDecoder(counters) if self.accept_bad_crc else Decoder()
+
+    def network(self, st: AgentState) -> Network:
+        """The tile's port I/O."""
+        return EchoingNetwork(st) if self.forward_to_arrival_port else Network(st)
+
+    def reply_cache(self, capacity: int) -> ReplyCache:
+        """The command de-duplication cache."""
+        if self.execute_duplicates:
+            return ForgetfulReplyCache(capacity)
+        if self.replay_other_requests:
+            return SeqOnlyReplyCache(capacity)
+        return ReplyCache(capacity)
+
+    def receive(self, receive: Receive) -> Receive:
+        """The receive path's entry for decoded frames."""
+        return redelivering(receive) if self.execute_duplicates else receive
+
+    def handlers(self, table: Mapping[type[m.Body], Handler]) -> Mapping[type[m.Body], Handler]:
+        """The handler table."""
+        if not self.never_latch_heartbeat:
+            return table
+        wrapped = dict(table)
+        wrapped[m.Heartbeat] = never_latching(table[m.Heartbeat])
+        return MappingProxyType(wrapped)
 
 
 #: The conforming agent.

@@ -54,10 +54,13 @@ class PortState:
         "tx_queue",
     )
 
-    def __init__(self, port: Port, link: Link | None, *, tx_limit: int = 64) -> None:
+    def __init__(
+        self, port: Port, link: Link | None, *, tx_limit: int = 64, decoder: Decoder | None = None
+    ) -> None:
         self.port = port
         self.link = link
-        self.decoder = Decoder()
+        #: Bytes → frames for this port (a fault may give a misbehaving one).
+        self.decoder = decoder if decoder is not None else Decoder()
         self.tx_queue: deque[bytes] = deque()
         self.tx_limit = tx_limit
         self._wake: asyncio.Event | None = None
@@ -76,10 +79,6 @@ class PortState:
         self.rx_frames = 0
         self.tx_frames = 0
         self.tx_dropped = 0
-
-    @property
-    def connected(self) -> bool:
-        return self.link is not None
 
     def is_up(self, now: float, link_timeout: float) -> bool:
         """Usable for routing at ``now``: connected, enabled, and heard recently."""

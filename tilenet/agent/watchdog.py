@@ -9,8 +9,8 @@ Rules (``docs/protocol.md``, States):
 * While latched, heartbeats do not clear it and motion commands are refused;
   only an explicit resume clears the latch (and re-arms on the next heartbeat).
 
-The faulty variant ``never_latch`` clears the trip on the next heartbeat, as a
-firmware that forgot to latch would.
+(The conformance self-test's faulty variant that forgets to latch wraps the
+Heartbeat handler: :func:`tilenet.agent.faults.never_latching`.)
 """
 
 from __future__ import annotations
@@ -21,13 +21,12 @@ __all__ = ["HeartbeatWatchdog"]
 class HeartbeatWatchdog:
     """Heartbeat-loss detector with a latch. Times are loop seconds."""
 
-    __slots__ = ("deadline", "latched", "never_latch", "timeout", "trips")
+    __slots__ = ("deadline", "latched", "timeout", "trips")
 
-    def __init__(self, timeout: float, *, never_latch: bool = False) -> None:
+    def __init__(self, timeout: float) -> None:
         if not timeout > 0:
             raise ValueError(f"heartbeat timeout must be > 0 s, got {timeout}")
         self.timeout = timeout
-        self.never_latch = never_latch
         #: Loop time at which the watchdog trips; ``None`` while disarmed.
         self.deadline: float | None = None
         self.latched = False
@@ -38,14 +37,9 @@ class HeartbeatWatchdog:
     def armed(self) -> bool:
         return self.deadline is not None
 
-    def feed(self, now: float) -> bool:
-        """A heartbeat arrived at ``now``. Returns True if this cleared a trip
-        (only in the ``never_latch`` faulty variant)."""
+    def feed(self, now: float) -> None:
+        """A heartbeat arrived at ``now``: the deadline moves (a latch stays set)."""
         self.deadline = now + self.timeout
-        if self.latched and self.never_latch:
-            self.latched = False
-            return True
-        return False
 
     def check(self, now: float) -> bool:
         """True exactly once when the watchdog trips at ``now``."""

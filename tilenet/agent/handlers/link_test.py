@@ -1,0 +1,32 @@
+"""Test-only request: LinkDisable (needs the link-disable capability).
+
+Handler of :data:`tilenet.agent.table.HANDLERS` (``handle(ctx, msg, port, now) -> Reply``).
+"""
+
+from __future__ import annotations
+
+from firmware_proto import messages as m
+from firmware_proto.addresses import Port
+from firmware_proto.enums import Capability, NackCode
+from firmware_proto.messages import Message
+from tilenet.agent.context import AgentContext, Reply
+from tilenet.agent.errors import Refused
+from tilenet.agent.ports import PortState
+
+__all__ = ["handle_link_disable"]
+
+
+def handle_link_disable(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+    """Behave as if the cable on ``port`` were cut (or reconnect it)."""
+    b = msg.body
+    assert isinstance(b, m.LinkDisable)
+    st = ctx.st
+    if not st.config.capabilities & Capability.LINK_DISABLE:
+        raise Refused(NackCode.NOT_CAPABLE, int(Capability.LINK_DISABLE), "no LINK_DISABLE")
+    target = st.ports[Port(b.port)]
+    target.disabled = b.disabled
+    if b.disabled:
+        target.tx_queue.clear()
+        st.neighbours.forget(st.port_dir[target.port])
+    ctx.net.refresh_links(now)
+    return None
