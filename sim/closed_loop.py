@@ -40,16 +40,14 @@ centre), mm, s; poses (δ rad, φ rad, r mm) with δ in the array frame.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import io
 import json
 import math
 import time
-from collections.abc import Awaitable, Callable, Coroutine, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
-import looptime
 import numpy as np
 import numpy.typing as npt
 
@@ -58,6 +56,7 @@ from sim.physics import ObjectKind, ObjectSpec, SurfacePhysics, object_spec
 from sim.physics.backends import PHYSICS_BACKENDS, backend_available, make_physics
 from sim.tracking import GroundTruthTracker
 from sim.virtual_array import VirtualArray, VirtualArrayConfig
+from sim.virtual_time import run_virtual
 from tilenet.control import Controller, ControllerConfig, StepResult
 from tilenet.coordinator import Coordinator, RunRecorder
 from tilenet.geometry import ArrayGeometry
@@ -74,7 +73,6 @@ __all__ = [
     "SurfaceLoop",
     "cycle_targets",
     "run_closed_loop",
-    "run_virtual_fast",
     "simulate",
 ]
 
@@ -82,7 +80,6 @@ FloatArray = npt.NDArray[np.float64]
 PoseSource = Callable[[], FloatArray]
 Point = tuple[float, float]
 CycleKind = Literal["tiles", "material"]
-T = TypeVar("T")
 
 
 class _FellOff(Exception):
@@ -656,24 +653,4 @@ def simulate(
     ``spec.realtime``."""
     if spec.realtime:
         return asyncio.run(run_closed_loop(spec, on_progress=on_progress))
-    return run_virtual_fast(lambda: run_closed_loop(spec, on_progress=on_progress))
-
-
-def run_virtual_fast(main: Callable[[], Coroutine[Any, Any, T]], *, noop_cycles: int = 1) -> T:
-    """Run ``main()`` on a fresh ``looptime`` loop from t = 0 with few no-op cycles.
-
-    looptime spins ``noop_cycles`` empty loop iterations (default 42) before it
-    moves the clock to the next timer. With four agents ticking at 250 Hz, the
-    bus, the physics and the coordinator there are ~10⁴ timer wake-ups per
-    simulated second; one spin instead of 42 cut a 15 s cube run from 4.6 to
-    3.3 s of CPU with a bit-identical outcome. The closed loop has no real I/O
-    (the bus is in-process), so when no handle is ready nothing can become
-    ready except a timer, and one spin suffices.
-    """
-    loop = looptime.new_event_loop(start=0.0, noop_cycles=noop_cycles)
-    try:
-        return loop.run_until_complete(main())
-    finally:
-        with contextlib.suppress(Exception):
-            loop.run_until_complete(loop.shutdown_asyncgens())
-        loop.close()
+    return run_virtual(lambda: run_closed_loop(spec, on_progress=on_progress))

@@ -14,6 +14,7 @@ from the tile-agent engineer and its API (``VirtualArray(rows, cols, config)``,
   (:func:`firmware_proto.addresses.port_of_direction`) — unless a
   :class:`Rewire` of the config plugs it somewhere else (a miswired array) —
   and one USB cable from the node ``"host"`` to the root tile (default (0, 0));
+  the cabling lives in :mod:`sim.array_wiring`;
 * one :class:`sim.motors.SimMotors` bank (:attr:`VirtualArray.motors`) of
   3 motors per present tile, each tile's :class:`sim.motors.SimMotorDriver` a
   slice of it (the bank integrates all legs in one vectorised step), started at
@@ -28,7 +29,8 @@ from the tile-agent engineer and its API (``VirtualArray(rows, cols, config)``,
 Missing tiles (``config.missing``) have no agent; their cables exist but the
 bus node is dead from the start (a neighbour's port is connected to silence).
 Mounting yaws come from ``config.array.mounting_yaw``. Everything runs on the
-event loop's clock: under ``looptime`` (:func:`run_virtual`) the array is
+event loop's clock: under ``looptime`` (:func:`sim.virtual_time.run_virtual`,
+re-exported here) the array is
 deterministic for a seed and runs faster than real time; on a normal loop it
 runs in real time (the pty bridge, ``tilenet sim serve``).
 
@@ -44,15 +46,13 @@ Frames and units: joint angles rad (from the tile base plane); poses
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import dataclasses
 import math
-from collections.abc import Callable, Coroutine, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Any, TypeVar
+from typing import Any
 
-import looptime
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,8 +60,18 @@ from firmware_proto.addresses import Port, port_of_direction
 from firmware_proto.constants import DEFAULT_BAUD
 from firmware_proto.enums import TileMode
 from firmware_proto.link import Link, LinkClosed
+from sim.array_wiring import (
+    HOST_NODE,
+    CableSpec,
+    Rewire,
+    cable_directions,
+    swapped_ports,
+    tile_node,
+    wire_array,
+)
 from sim.bus import UART_LATENCY, USB_LATENCY, FaultModel, SimBus, SimLink
-from sim.motors import MotorParams, SimMotorDriver, SimMotors
+from sim.motors import MotorParams, RecordingDriver, SetpointRecord, SimMotorDriver, SimMotors
+from sim.virtual_time import run_virtual
 from tilenet.agent import AgentConfig, AgentFaults, MemoryStore, TileAgent
 from tilenet.agent.faults import NO_FAULTS
 from tilenet.agent.ticker import SharedTicker
@@ -82,41 +92,7 @@ __all__ = [
     "tile_node",
 ]
 
-#: Bus node name of the host.
-HOST_NODE = "host"
-
 FloatArray = NDArray[np.float64]
-T = TypeVar("T")
-
-_CARDINAL = (Port.N, Port.E, Port.S, Port.W)
-
-
-def tile_node(row: int, col: int) -> str:
-    """Bus node name of tile (row, col)."""
-    return f"t{row}_{col}"
-
-
-@dataclass(frozen=True)
-class Rewire:
-    """A wiring mistake: at ``tile``, the cable meant for physical port ``intended``
-    is plugged into physical port ``actual`` (ports in the tile's own frame).
-
-    Used in pairs to swap two cables at one tile (:func:`swapped_ports`), or alone
-    to plug a cable into a port that should have stayed empty.
-    """
-
-    tile: TileIndex
-    intended: Port
-    actual: Port
-
-    def __post_init__(self) -> None:
-        if self.intended is Port.USB or self.actual is Port.USB:
-            raise ValueError(f"Rewire at {self.tile}: only cardinal ports can be rewired")
-
-
-def swapped_ports(tile: TileIndex, a: Port, b: Port) -> tuple[Rewire, Rewire]:
-    """The cables of physical ports ``a`` and ``b`` of ``tile`` plugged into each other's port."""
-    return (Rewire(tile, a, b), Rewire(tile, b, a))
 
 
 @dataclass(frozen=True)
@@ -160,30 +136,6 @@ class VirtualArrayConfig:
     motor_params: MotorParams | None = None
     record_setpoints: bool = False
     shared_ticker: bool = True
-
-
-#: One recorded setpoint: (loop time s, θ1, θ2, θ3 rad).
-SetpointRecord = tuple[float, float, float, float]
-
-
-class RecordingDriver:
-    """A :class:`SimMotorDriver` that also appends every commanded θ to ``log``.
-
-    It records what the agent *emits*, before the motor model, so a test can
-    check the firmware rule "no setpoint outside the θ limits" over every tick.
-    """
-
-    def __init__(self, inner: SimMotorDriver, log: list[SetpointRecord]) -> None:
-        self.inner = inner
-        self.log = log
-
-    def command(self, theta: FloatArray, velocity_ff: FloatArray, now: float) -> None:
-        self.log.append((now, float(theta[0]), float(theta[1]), float(theta[2])))
-        self.inner.command(theta, velocity_ff, now)
-
-    def __getattr__(self, name: str) -> Any:
-        # Everything else (read_angles, energise, calibration, ...) is the inner driver's.
-        return getattr(self.inner, name)
 
 
 class VirtualArray:
@@ -237,7 +189,9 @@ class VirtualArray:
             self.stores[rc] = MemoryStore()
             if cfg.record_setpoints:
                 self.setpoint_log[rc] = []
-        self._links = self._wire(rows, cols, geom, cfg)
+        self._links = wire_array(
+            self.bus, geom, CableSpec(cfg.baud, cfg.latency, cfg.faults), cfg.rewire
+        )
         host_end, root_end = self.bus.usb(
             HOST_NODE, tile_node(*cfg.root), latency=cfg.usb_latency, faults=cfg.usb_faults
         )
@@ -263,45 +217,6 @@ class VirtualArray:
             start_time=start_time,
             start_angles=self._start_angles,
         )
-
-    def _wire(
-        self, rows: int, cols: int, geom: ArrayGeometry, cfg: VirtualArrayConfig
-    ) -> dict[TileIndex, dict[Port, Link | None]]:
-        """Build every UART cable; return each tile's physical port → Link."""
-        plug: dict[TileIndex, dict[Port, Port]] = {}
-        for rw in cfg.rewire:
-            if not (0 <= rw.tile[0] < rows and 0 <= rw.tile[1] < cols):
-                raise ValueError(f"rewired tile {rw.tile} is not a tile of {rows}×{cols}")
-            plug.setdefault(rw.tile, {})[rw.intended] = rw.actual
-        links: dict[TileIndex, dict[Port, Link | None]] = {
-            (r, c): {} for r in range(rows) for c in range(cols)
-        }
-        for r in range(rows):
-            for c in range(cols):
-                for direction, (dr, dc) in ((Port.E, (0, 1)), (Port.S, (1, 0))):
-                    nb = (r + dr, c + dc)
-                    if not (nb[0] < rows and nb[1] < cols):
-                        continue
-                    back = Port.W if direction is Port.E else Port.N
-                    pa = port_of_direction(direction, geom.yaw_turns(r, c))
-                    pb = port_of_direction(back, geom.yaw_turns(*nb))
-                    pa = plug.get((r, c), {}).get(pa, pa)
-                    pb = plug.get(nb, {}).get(pb, pb)
-                    for rc, p in (((r, c), pa), (nb, pb)):
-                        if p in links[rc]:
-                            raise ValueError(f"rewire puts two cables into port {p.name} of {rc}")
-                    end_a, end_b = self.bus.cable(
-                        tile_node(r, c),
-                        tile_node(*nb),
-                        a_port=pa.name,
-                        b_port=pb.name,
-                        baud=cfg.baud,
-                        latency=cfg.latency,
-                        faults=cfg.faults,
-                    )
-                    links[(r, c)][pa] = end_a
-                    links[nb][pb] = end_b
-        return links
 
     def _make_agent(self, rc: TileIndex, links: Mapping[Port, Link | None]) -> TileAgent:
         cfg = self.config
@@ -431,15 +346,7 @@ class VirtualArray:
 
     def wiring(self, rc: TileIndex) -> dict[Port, Port | None]:
         """Physical port → array direction its cable actually runs in (None: no cable)."""
-        out: dict[Port, Port | None] = dict.fromkeys(_CARDINAL)
-        for name, cable in self.bus.cables.items():
-            if cable.kind != "uart" or tile_node(*rc) not in (cable.a, cable.b):
-                continue
-            mine, other = (cable.a, cable.b) if cable.a == tile_node(*rc) else (cable.b, cable.a)
-            port = Port[name.split(f"{mine}:")[1].split("-")[0]]
-            r2, c2 = (int(x) for x in other[1:].split("_"))
-            out[port] = _direction_between(rc, (r2, c2))
-        return out
+        return cable_directions(self.bus, rc)
 
     # ------------------------------------------------------------------ faults
 
@@ -471,39 +378,6 @@ def _loop_time_or_zero() -> float:
         return asyncio.get_running_loop().time()
     except RuntimeError:
         return 0.0
-
-
-def _direction_between(a: TileIndex, b: TileIndex) -> Port:
-    step = (b[0] - a[0], b[1] - a[1])
-    return {(-1, 0): Port.N, (0, 1): Port.E, (1, 0): Port.S, (0, -1): Port.W}[step]
-
-
-# ---------------------------------------------------------------------- running
-
-
-def run_virtual(
-    main: Callable[[], Coroutine[Any, Any, T]], *, start: float = 0.0, noop_cycles: int = 1
-) -> T:
-    """Run ``main()`` to completion on a fresh ``looptime`` loop (virtual time from ``start`` s).
-
-    Sleeps cost no wall time: the clock jumps to the next timer whenever the loop
-    is idle, so a virtual array runs as fast as its CPU work allows and is
-    deterministic for a seed. Real I/O (pseudo-terminals) does not mix with it.
-
-    ``noop_cycles``: empty loop iterations looptime spins before each clock jump
-    (its default is 42, for I/O or threads that may still deliver). Nothing
-    outside the loop feeds a virtual array — the bus is in-process — so when no
-    handle is ready only a timer can make one ready, and one spin gives the same
-    run, bit for bit; the 41 spins saved were ~1/3 of an idle 8×8 array's CPU.
-    Pass 42 when ``main`` waits on threads or real file descriptors.
-    """
-    loop = looptime.new_event_loop(start=start, noop_cycles=noop_cycles)
-    try:
-        return loop.run_until_complete(main())
-    finally:
-        with contextlib.suppress(Exception):
-            loop.run_until_complete(loop.shutdown_asyncgens())
-        loop.close()
 
 
 # ---------------------------------------------------------------------- sim:// hook
