@@ -139,6 +139,7 @@ def broadcast_latency(n: int, repeats: int) -> dict[str, float]:
         seen: dict[str, dict[int, float]] = {"root": {}, "far": {}}
 
         def hook(agent: Any, key: str) -> None:
+            # The reader calls agent._on_message for every decoded frame.
             original = agent._on_message
 
             def on_message(ps: Any, msg: fp.Message, now: float) -> None:
@@ -194,7 +195,7 @@ def memory_per_tile(n: int) -> float:
     return peak / (n * n)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/bench"))
     parser.add_argument("--sizes", default="2,4,8,16,32")
@@ -204,57 +205,65 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--memory-max", type=int, default=16, help="largest N for tracemalloc")
     args = parser.parse_args(argv)
     try:
-        sizes = [int(s) for s in args.sizes.split(",") if s]
+        args.sizes = [int(s) for s in args.sizes.split(",") if s]
     except ValueError:
         parser.error(f"--sizes: expected e.g. 2,4,8, got {args.sizes!r}")
-    if any(not 1 <= s <= 64 for s in sizes) or not args.seconds > 0 or not args.big_seconds > 0:
+    bad_size = any(not 1 <= s <= 64 for s in args.sizes)
+    if bad_size or not args.seconds > 0 or not args.big_seconds > 0:
         parser.error("sizes must be 1..64 and seconds > 0")
+    return args
 
-    rows: list[dict[str, Any]] = []
-    load_before = os.getloadavg()
+
+def _measure(n: int, args: argparse.Namespace) -> dict[str, Any]:
+    """Every figure of one N×N array (one row of the table)."""
+    seconds = args.seconds if n < 16 else args.big_seconds
+    shared = speed(n, seconds, shared=True)
+    bare = bare_tasks(n * n, min(seconds, 1.0))
+    return {
+        "n": n,
+        "tiles": n * n,
+        "simulated_s": seconds,
+        "default": shared,
+        "shared_ticker": shared,
+        "own_timer": speed(n, seconds, shared=False),
+        "bare_task_us_per_wakeup": bare,
+        "us_per_tile_tick_vs_bare_task": shared["us_per_tile_tick"] / bare,
+        "broadcast": broadcast_latency(n, args.repeats) if n > 1 else None,
+        "peak_bytes_per_tile": memory_per_tile(n) if n <= args.memory_max else None,
+    }
+
+
+_HEADER = (
+    "wall = elapsed time; cpu = this process's CPU time (differs on a loaded machine);\n"
+    "default = shared ticker; own = one deadline timer per tile\n"
+    f"{'N×N':>6} {'µs/tile-tick':>13} {'(cpu)':>7} {'own':>6} {'(cpu)':>6} "
+    f"{'bare task':>10} {'ratio':>6} {'sim s/wall s':>13} {'(cpu)':>6} {'own':>6} "
+    f"{'(cpu)':>6} {'bcast µs':>9} {'bound µs':>9} {'ratio':>6} {'worst':>6} {'kB/tile':>8}"
+)
+
+
+def _print_row(row: dict[str, Any]) -> None:
+    n, shared, own = row["n"], row["default"], row["own_timer"]
+    bare = row["bare_task_us_per_wakeup"]
+    nan = float("nan")
+    b = row["broadcast"] or {}
+    mem = row["peak_bytes_per_tile"]
     print(
-        f"load average {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f} on "
-        f"{os.cpu_count()} CPUs\n"
-        "wall = elapsed time; cpu = this process's CPU time (differs on a loaded machine);\n"
-        "default = shared ticker; own = one deadline timer per tile\n"
-        f"{'N×N':>6} {'µs/tile-tick':>13} {'(cpu)':>7} {'own':>6} {'(cpu)':>6} "
-        f"{'bare task':>10} {'ratio':>6} {'sim s/wall s':>13} {'(cpu)':>6} {'own':>6} "
-        f"{'(cpu)':>6} {'bcast µs':>9} {'bound µs':>9} {'ratio':>6} {'worst':>6} {'kB/tile':>8}"
+        f"{n:>3}×{n:<2} {shared['us_per_tile_tick']:>13.1f} "
+        f"{shared['cpu_us_per_tile_tick']:>7.1f} {own['us_per_tile_tick']:>6.1f} "
+        f"{own['cpu_us_per_tile_tick']:>6.1f} {bare:>10.2f} "
+        f"{shared['us_per_tile_tick'] / bare:>6.1f} {shared['sim_s_per_wall_s']:>13.2f} "
+        f"{shared['sim_s_per_cpu_s']:>6.2f} {own['sim_s_per_wall_s']:>6.2f} "
+        f"{own['sim_s_per_cpu_s']:>6.2f} "
+        f"{b.get('median_us', nan):>9.1f} {b.get('bound_us', nan):>9.1f} "
+        f"{b.get('median_ratio', nan):>6.3f} {b.get('worst_ratio', nan):>6.3f} "
+        f"{(mem or nan) / 1024:>8.1f}",
+        flush=True,
     )
-    for n in sizes:
-        seconds = args.seconds if n < 16 else args.big_seconds
-        shared = speed(n, seconds, shared=True)
-        own = speed(n, seconds, shared=False)
-        bare = bare_tasks(n * n, min(seconds, 1.0))
-        bcast = broadcast_latency(n, args.repeats) if n > 1 else None
-        mem = memory_per_tile(n) if n <= args.memory_max else None
-        row: dict[str, Any] = {
-            "n": n,
-            "tiles": n * n,
-            "simulated_s": seconds,
-            "default": shared,
-            "shared_ticker": shared,
-            "own_timer": own,
-            "bare_task_us_per_wakeup": bare,
-            "us_per_tile_tick_vs_bare_task": shared["us_per_tile_tick"] / bare,
-            "broadcast": bcast,
-            "peak_bytes_per_tile": mem,
-        }
-        rows.append(row)
-        nan = float("nan")
-        b = bcast or {}
-        print(
-            f"{n:>3}×{n:<2} {shared['us_per_tile_tick']:>13.1f} "
-            f"{shared['cpu_us_per_tile_tick']:>7.1f} {own['us_per_tile_tick']:>6.1f} "
-            f"{own['cpu_us_per_tile_tick']:>6.1f} {bare:>10.2f} "
-            f"{shared['us_per_tile_tick'] / bare:>6.1f} {shared['sim_s_per_wall_s']:>13.2f} "
-            f"{shared['sim_s_per_cpu_s']:>6.2f} {own['sim_s_per_wall_s']:>6.2f} "
-            f"{own['sim_s_per_cpu_s']:>6.2f} "
-            f"{b.get('median_us', nan):>9.1f} {b.get('bound_us', nan):>9.1f} "
-            f"{b.get('median_ratio', nan):>6.3f} {b.get('worst_ratio', nan):>6.3f} "
-            f"{(mem or nan) / 1024:>8.1f}",
-            flush=True,
-        )
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The 8×8 real-time figures and the worst broadcast ratio, against their targets."""
     summary: dict[str, Any] = {}
     eight = next((r for r in rows if r["n"] == 8), None)
     if eight is not None:
@@ -268,6 +277,21 @@ def main(argv: list[str] | None = None) -> int:
     if ratios:
         summary["broadcast_worst_ratio"] = max(ratios)
         summary["broadcast_meets_target"] = max(ratios) <= TARGET_BROADCAST_RATIO
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    load_before = os.getloadavg()
+    print(
+        f"load average {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f} on "
+        f"{os.cpu_count()} CPUs\n{_HEADER}"
+    )
+    rows: list[dict[str, Any]] = []
+    for n in args.sizes:
+        rows.append(_measure(n, args))
+        _print_row(rows[-1])
+    summary = _summary(rows)
     load_after = os.getloadavg()
     print(f"load average {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f} after")
     print(json.dumps(summary))
