@@ -14,6 +14,7 @@ from firmware_proto import messages as m
 from firmware_proto.enums import ConfigKey, NackCode, TileMode
 from firmware_proto.timing import min_commit_delay_us
 from sim.virtual_array import VirtualArray, VirtualArrayConfig
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
 from tilenet.workspace.material import pair_violation
 
@@ -81,7 +82,7 @@ async def test_move_straining_the_material_is_nacked() -> None:
         away_e = m.SetPose(0.0, 0.27, 90.0)  # tilt east, away
         w_pose = (away_w.delta, away_w.phi, away_w.r)
         e_pose = (away_e.delta, away_e.phi, away_e.r)
-        assert pair_violation(w_pose, (0.0, 0.0, 90.0), (0, 1), geom) is None
+        assert pair_violation(w_pose, NEUTRAL_POSE, (0, 1), geom) is None
         assert pair_violation(w_pose, e_pose, (0, 1), geom) is not None
         assert isinstance((await host.request(away_w, west)).body, m.PoseTaken)
         await asyncio.sleep(0.05)  # the NeighbourPose announcement crosses the link
@@ -168,7 +169,7 @@ async def test_stop_discards_a_staged_move() -> None:
 async def test_pose_commands_need_enumeration_joint_commands_do_not() -> None:
     async with VirtualArray(1, 1) as va, Host(va.host) as host:
         await asyncio.sleep(0.05)
-        reply = await host.request(m.SetPose(0.0, 0.0, 90.0), fp.LOCAL)
+        reply = await host.request(m.SetPose(*NEUTRAL_POSE), fp.LOCAL)
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.NOT_ENUMERATED
         reply = await host.request(m.SetJointAngles((0.6, 0.6, 0.6)), fp.LOCAL)

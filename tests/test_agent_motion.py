@@ -18,6 +18,7 @@ from firmware_proto.header import Flags
 from sim.motors import SimMotorDriver, SimMotors
 from sim.virtual_array import VirtualArray, VirtualArrayConfig
 from tilenet.agent import AgentFaults, TileAgent
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
 from tilenet.kinematics import joint_angles_from_pose
 from tilenet.motor_driver import ENCODER_LSB
@@ -196,7 +197,7 @@ async def test_heartbeat_loss_puts_the_tile_in_latched_safe_hold(never_latch: bo
         assert np.all(np.abs(held - measured_at_trip) < 0.05)
         # Heartbeats alone do not clear the latch; motion is refused.
         await host.send(m.Heartbeat(), fp.BROADCAST)
-        reply = await host.request(m.SetPose(0.0, 0.0, 90.0), T00)
+        reply = await host.request(m.SetPose(*NEUTRAL_POSE), T00)
         if never_latch:
             assert isinstance(reply.body, m.PoseTaken)  # the fault the conformance suite catches
             return
@@ -210,7 +211,7 @@ async def test_heartbeat_loss_puts_the_tile_in_latched_safe_hold(never_latch: bo
         assert state.mode is TileMode.SAFE_HOLD
         assert state.faults & Fault.WATCHDOG_LATCHED
         assert isinstance((await host.request(m.Resume(), T00)).body, m.Ack)
-        reply = await host.request(m.SetPose(0.0, 0.0, 90.0), T00)
+        reply = await host.request(m.SetPose(*NEUTRAL_POSE), T00)
         assert isinstance(reply.body, m.PoseTaken)
 
 
@@ -239,11 +240,11 @@ async def test_emergency_stop_decelerates_within_acc_max_and_latches() -> None:
             assert np.abs(v1 - v0).max() <= acc * period + 1e-9
         assert not agent.state.setpoint.moving
         assert agent.mode is TileMode.ESTOP
-        reply = await host.request(m.SetPose(0.0, 0.0, 90.0), T00)
+        reply = await host.request(m.SetPose(*NEUTRAL_POSE), T00)
         assert isinstance(reply.body, m.Nack)
         assert reply.body.code is NackCode.LATCHED
         assert isinstance((await host.request(m.Resume(), T00)).body, m.Ack)
-        reply = await host.request(m.SetPose(0.0, 0.0, 90.0), T00)
+        reply = await host.request(m.SetPose(*NEUTRAL_POSE), T00)
         assert isinstance(reply.body, m.PoseTaken)
 
 
@@ -280,7 +281,7 @@ async def test_state_right_after_arrival_reports_the_arrived_pose() -> None:
 
 
 async def test_cancelling_run_mid_move_leaves_the_motors_holding() -> None:
-    start = joint_angles_from_pose(0.0, 0.0, 90.0).theta
+    start = joint_angles_from_pose(*NEUTRAL_POSE).theta
     driver = SimMotorDriver(SimMotors(3, start_angles=start))
     agent = TileAgent({}, driver)
     async with asyncio.TaskGroup() as tg:

@@ -19,6 +19,7 @@ from firmware_proto.header import Flags
 from sim.motors import SimMotorDriver, SimMotors
 from sim.virtual_array import VirtualArray
 from tilenet.agent import TileAgent
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.kinematics import joint_angles_from_pose
 
 _pose = st.tuples(
@@ -59,7 +60,7 @@ class _LimitCheckingDriver(SimMotorDriver):
 
 
 async def _run(stream: list[tuple[float, m.Body]]) -> list[tuple[float, list[float], float, float]]:
-    start = joint_angles_from_pose(0.0, 0.0, 90.0).theta
+    start = joint_angles_from_pose(*NEUTRAL_POSE).theta
     driver = _LimitCheckingDriver(SimMotors(3, start_angles=start))
     driver.violations = []
     agent = TileAgent({}, driver)

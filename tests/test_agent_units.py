@@ -228,19 +228,7 @@ def test_agent_config_rejects_a_link_timeout_below_the_exchange_period() -> None
 
 
 def test_port_queue_is_bounded_and_counts_drops() -> None:
-    class _Never(fp.link.Link):  # type: ignore[misc]
-        url = "never://"
-
-        async def send(self, frame: bytes) -> None: ...
-        async def receive(self) -> bytes:
-            return b""
-
-        async def close(self) -> None: ...
-        @property
-        def is_open(self) -> bool:
-            return True
-
-    ps = PortState(fp.Port.N, _Never(), tx_limit=2)
+    ps = PortState(fp.Port.N, _SilentLink(), tx_limit=2)
     assert ps.send(b"a\x00")
     assert ps.send(b"b\x00")
     assert not ps.send(b"c\x00")

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tilenet.setpoints as sp_mod
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import TileGeometry
 from tilenet.kinematics import joint_angles_from_pose, pose_from_joint_angles
 from tilenet.setpoints import Mode, SetpointError, SetpointFault, SetpointGenerator
@@ -26,7 +27,7 @@ def theta_of(delta: float, phi: float, r: float) -> np.ndarray:
     return np.asarray(sol.theta)
 
 
-FLAT90 = theta_of(0.0, 0.0, 90.0)
+FLAT90 = theta_of(*NEUTRAL_POSE)
 
 
 def run(gen: SetpointGenerator, t0: float, t1: float) -> tuple[np.ndarray, list[sp_mod.Setpoint]]:
@@ -197,7 +198,7 @@ def test_guard_reports_nan() -> None:
 
 
 def test_vibration_table_matches_direct_ik() -> None:
-    for pose in [(0.0, 0.0, 90.0), (1.0, 0.15, 70.0), (4.0, 0.1, 30.0)]:
+    for pose in [NEUTRAL_POSE, (1.0, 0.15, 70.0), (4.0, 0.1, 30.0)]:
         gen = SetpointGenerator(TILE, theta_of(*pose), 0.0)
         vib = gen.vibrate(0.0, amplitude=25.0, frequency=3.0)
         ts = np.arange(0.0, 1 / 3.0, PERIOD / 7)

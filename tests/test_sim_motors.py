@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sim.motors import MotorParams, SimMotorDriver, SimMotors
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.motor_driver import (
     ENCODER_COUNTS_PER_REV,
     ENCODER_LSB,
@@ -211,7 +212,7 @@ def test_setpoint_loop_reaches_pose_within_two_counts_by_profile_end_plus_1s() -
     from tilenet.setpoints import SetpointGenerator
 
     tile = TileGeometry()
-    start = joint_angles_from_pose(0.0, 0.0, 90.0, tile).theta
+    start = joint_angles_from_pose(*NEUTRAL_POSE, tile).theta
     target = joint_angles_from_pose(2.0, 0.15, 70.0, tile).theta
     drv = SimMotorDriver(SimMotors(3, start_angles=start))
     drv.energise(True, 0.0)

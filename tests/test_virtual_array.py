@@ -30,6 +30,7 @@ from sim.virtual_array import (
     swapped_ports,
 )
 from tilenet.agent import AgentConfig
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
 from tilenet.host import DEFAULT_RETRY, ArrayClient, LinkStatus
 
@@ -167,10 +168,10 @@ async def test_heartbeat_loss_puts_every_tile_in_latched_safe_hold() -> None:
             assert state.mode is TileMode.SAFE_HOLD
             assert state.faults & Fault.WATCHDOG_LATCHED
         with pytest.raises(Nacked) as refused:
-            await client.set_pose((2, 2), (0.0, 0.0, 90.0))
+            await client.set_pose((2, 2), NEUTRAL_POSE)
         assert refused.value.code is NackCode.LATCHED
         await client.resume((2, 2))
-        await client.set_pose((2, 2), (0.0, 0.0, 90.0))
+        await client.set_pose((2, 2), NEUTRAL_POSE)
 
 
 @virtual_time

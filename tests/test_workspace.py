@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry, TileGeometry
 from tilenet.kinematics import phi_radially_symmetric, saturate_pose
 from tilenet.pose_table import Role, Transition, default_pose_table
@@ -36,7 +37,7 @@ ROLE_TILES = {Role.NW: (0, 0), Role.NE: (0, 1), Role.SW: (1, 0), Role.SE: (1, 1)
 
 
 def test_flat_equal_height_alpha_is_gap() -> None:
-    flat = (0.0, 0.0, 90.0)
+    flat = NEUTRAL_POSE
     for offset in EDGE_CORNERS:
         assert float(alpha(flat, flat, offset)) == pytest.approx(D - EW)
     for offset in DIAGONAL_CORNERS:
@@ -53,7 +54,7 @@ def test_flat_different_heights() -> None:
 
 
 def test_tilting_away_tightens_and_toward_slackens() -> None:
-    flat = (0.0, 0.0, 90.0)
+    flat = NEUTRAL_POSE
     away = float(alpha(flat, (0.0, 0.1, 90.0), (0, 1)))  # east tile tilts east
     toward = float(alpha(flat, (math.pi, 0.1, 90.0), (0, 1)))
     assert toward < D - EW < away

@@ -184,22 +184,22 @@ class Motion:
 
     def stop(self, now: float) -> None:
         """Brake to rest and hold; a pending or staged move is discarded (§7.3)."""
-        st = self.st
-        gen = st.generator
-        assert gen is not None
-        st.pending = None
-        st.staged = None
-        gen.hold(now)
-        st.target_pose = self.pose_from_theta(gen.target)
+        self._brake(now, latch=False)
 
     def emergency_stop(self, now: float) -> None:
         """Brake to rest and latch (until Resume); pending and staged moves are discarded."""
+        self._brake(now, latch=True)
+
+    def _brake(self, now: float, *, latch: bool) -> None:
         st = self.st
         gen = st.generator
         assert gen is not None
         st.pending = None
         st.staged = None
-        gen.emergency_stop(now)
+        if latch:
+            gen.emergency_stop(now)
+        else:
+            gen.hold(now)
         st.target_pose = self.pose_from_theta(gen.target)
 
     # ------------------------------------------------------------------ announcements
