@@ -40,22 +40,23 @@ class _LateBound:
     callable is called as it is.
     """
 
-    __slots__ = ("_fn", "_name", "_obj")
+    __slots__ = ("fn", "name", "obj")
 
     def __init__(self, tick: TickFn) -> None:
         obj = getattr(tick, "__self__", None)
         name = getattr(tick, "__name__", None)
         bound = obj is not None and name is not None and getattr(obj, name, None) == tick
-        self._obj: object | None = obj if bound else None
-        self._name: str = name if bound and name is not None else ""
-        self._fn: TickFn = tick
+        #: The object a bound method is looked up on (None: call ``fn`` as it is).
+        self.obj: object | None = obj if bound else None
+        self.name: str = name if bound and name is not None else ""
+        self.fn: TickFn = tick
 
-    def resolve(self) -> TickFn:
-        obj = self._obj
+    def __call__(self, now: float) -> None:
+        obj = self.obj
         if obj is None:
-            return self._fn
-        fn: TickFn = getattr(obj, self._name)
-        return fn
+            self.fn(now)
+        else:
+            getattr(obj, self.name)(now)
 
 
 class SharedTicker:
@@ -97,8 +98,13 @@ class SharedTicker:
                 t0, k = loop.time(), 0
             now = loop.time()
             for tick in list(self._ticks.values()):
+                # Inline _LateBound.__call__: one frame less per agent per tick.
+                obj = tick.obj
                 try:
-                    tick.resolve()(now)
+                    if obj is None:
+                        tick.fn(now)
+                    else:
+                        getattr(obj, tick.name)(now)
                 except Exception as exc:  # one tile's bug must not stop the others
                     self.errors += 1
                     _log.error("tick_failed", error=repr(exc))
@@ -163,7 +169,7 @@ class DeadlineTimer:
             self.overruns += 1
             self._t0, self._k = now, 0
         try:
-            self._tick.resolve()(now)
+            self._tick(now)
         except Exception as exc:  # logged and counted; the next tick still comes
             self.errors += 1
             _log.error("tick_failed", t=now, error=repr(exc))
