@@ -158,20 +158,10 @@ def _execute(
         return m.Nack(msg.type, NackCode.INTERNAL, msg.hops, 0) if refusal_answered(msg) else None
     if contract.role is Role.REQUEST:
         st.counters.executed += 1
-    kind = _success_reply_kind(msg, contract)
+    kind = success_reply_kind(msg)
     if kind is None:
         return None
     return m.Ack(msg.type, msg.hops) if kind is m.Ack else reply
-
-
-def _success_reply_kind(msg: Message, contract: Contract) -> type[m.Body] | None:
-    # Transitional, until the host session sets ACK_REQUESTED on every request but
-    # a query (firmware_proto.contract.request_flags): a unicast request with a
-    # typed reply is answered without the flag too, as the tile always did.
-    kind = success_reply_kind(msg)
-    if kind is None and contract.reply is not None and refusal_answered(msg):
-        return contract.reply
-    return kind
 
 
 def on_error(ctx: AgentContext, ps: PortState, err: ProtocolError, now: float) -> None:
