@@ -140,6 +140,25 @@ def test_a_motion_request_while_latched_is_nacked_without_moving() -> None:
         (m.Hold(), fp.Flags.ACK_REQUESTED, m.Ack(m.Hold.TYPE, 0)),
         (m.SetJointAngles((0.3, 0.3, 0.3)), fp.Flags.NONE, None),
         (m.Commit(99, 0), fp.Flags.NONE, m.Nack(m.Commit.TYPE, NackCode.NO_STAGED_MOVE, 0, 99)),
+        # A refusal is always answered (not enumerated: the yaw is unknown).
+        (
+            m.SetPose(*NEUTRAL_POSE),
+            fp.Flags.NONE,
+            m.Nack(m.SetPose.TYPE, NackCode.NOT_ENUMERATED, 0, 0),
+        ),
+        (
+            m.GetConfig(ConfigKey.STREAM_RATE),
+            fp.Flags.NONE,
+            m.ConfigValue(ConfigKey.STREAM_RATE, 0),
+        ),
+        (m.SetConfig(ConfigKey.VEL_MAX, 2.0), fp.Flags.NONE, None),  # not a query: silence
+        (
+            m.SetConfig(ConfigKey.VEL_MAX, 2.0),
+            fp.Flags.ACK_REQUESTED,
+            m.ConfigValue(ConfigKey.VEL_MAX, 2.0),
+        ),
+        # Link-local chatter is never answered, whatever its flags.
+        (m.NeighbourPose(*NEUTRAL_POSE, *NEUTRAL_POSE), fp.Flags.ACK_REQUESTED, None),
     ],
 )
 def test_the_answer_follows_the_flag_rule(
