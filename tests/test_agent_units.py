@@ -120,7 +120,7 @@ def test_a_motion_request_while_latched_is_nacked_without_moving() -> None:
         dst=fp.LOCAL,
         flags=fp.Flags.ACK_REQUESTED,
     )
-    deliver(agent.ctx, usb, msg, 1.0)
+    deliver(agent.ctx, msg, usb, 1.0)
     assert st.counters.refused == 1
     assert st.counters.executed == 0
     assert np.array_equal(st.generator.target, target)  # type: ignore[union-attr]
@@ -166,13 +166,12 @@ def test_the_answer_follows_the_flag_rule(
 ) -> None:
     agent = _booted_agent()
     usb = agent.state.ports[fp.Port.USB]
-    deliver(agent.ctx, usb, fp.Message(body, seq=3, src=fp.HOST, dst=fp.LOCAL, flags=flags), 0.0)
+    deliver(agent.ctx, fp.Message(body, seq=3, src=fp.HOST, dst=fp.LOCAL, flags=flags), usb, 0.0)
     assert [r.body for r in _queued(usb)] == ([] if answer is None else [answer])
     usb.tx_queue.clear()
     # The same request broadcast is executed (or refused) but never answered.
-    deliver(
-        agent.ctx, usb, fp.Message(body, seq=4, src=fp.HOST, dst=fp.BROADCAST, flags=flags), 0.0
-    )
+    broadcast = fp.Message(body, seq=4, src=fp.HOST, dst=fp.BROADCAST, flags=flags)
+    deliver(agent.ctx, broadcast, usb, 0.0)
     assert _queued(usb) == []
 
 

@@ -66,8 +66,8 @@ __all__ = [
     "redelivering",
 ]
 
-#: ``receive(ctx, port, msg, now)``: the receive path's entry for one decoded frame.
-Receive = Callable[[AgentContext, PortState, Message, float], None]
+#: ``receive(ctx, msg, port, now)``: the receive path's entry for one decoded frame.
+Receive = Callable[[AgentContext, Message, PortState, float], None]
 
 
 # --------------------------------------------------------------------------- port RX
@@ -165,11 +165,11 @@ class SeqOnlyReplyCache(ReplyCache):
 def redelivering(receive: Receive) -> Receive:
     """execute_duplicates: ``receive``, and a broadcast's duplicate copy is delivered again."""
 
-    def on_message(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
+    def on_message(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> None:
         before = ctx.st.counters.flood_duplicates
-        receive(ctx, ps, msg, now)
+        receive(ctx, msg, ps, now)
         if ctx.st.counters.flood_duplicates != before:
-            deliver(ctx, ps, msg, now)
+            deliver(ctx, msg, ps, now)
 
     return on_message
 

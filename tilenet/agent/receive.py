@@ -6,7 +6,8 @@ The agent's port readers feed every decoded item of a port to
 :func:`on_message` (a :class:`~firmware_proto.messages.Message`) or
 :func:`on_error` (a :class:`~firmware_proto.errors.ProtocolError`). Nothing here
 awaits: a frame is routed and executed in one step, as firmware does in its
-UART poll loop. Every frame goes through one decision,
+UART poll loop. Every function here takes ``(ctx, frame, port, now)``, in the
+order of a handler's ``(ctx, msg, port, now)``. Every frame goes through one decision,
 :func:`firmware_proto.routing.route`, with the tile's route context:
 
 =====================  ==============================================================
@@ -68,7 +69,7 @@ _DELIM = b"\x00"
 _NACKED_DROPS = (DropReason.NO_ROUTE, DropReason.HOP_LIMIT)
 
 
-def on_message(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
+def on_message(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> None:
     """A decoded frame arrived on ``ps`` at loop time ``now`` (s)."""
     st = ctx.st
     ps.rx_frames += 1
@@ -86,23 +87,23 @@ def on_message(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> No
         decision = route(st.route, msg, arrival)
         if decision.forward:
             ctx.net.forward(msg, decision.forward, arrival)
-        deliver(ctx, ps, msg, now)
+        deliver(ctx, msg, ps, now)
         return
     if dst == LOCAL:
-        deliver(ctx, ps, msg, now)
+        deliver(ctx, msg, ps, now)
         return
     if dst == HOST and port is Port.USB:
         return  # a host frame looped back to us; never send it back
     decision = route(st.route, msg, arrival)
     if decision.deliver:
-        deliver(ctx, ps, msg, now)
+        deliver(ctx, msg, ps, now)
     elif decision.forward:
         ctx.net.forward(msg, decision.forward, arrival)
     else:
-        _drop(ctx, ps, msg, decision.drop)
+        _drop(ctx, msg, ps, decision.drop)
 
 
-def _drop(ctx: AgentContext, ps: PortState, msg: Message, reason: DropReason | None) -> None:
+def _drop(ctx: AgentContext, msg: Message, ps: PortState, reason: DropReason | None) -> None:
     """A unicast frame with nowhere to go: counted, and nacked if an answer was asked for."""
     st = ctx.st
     st.counters.route_drops += 1
@@ -112,7 +113,7 @@ def _drop(ctx: AgentContext, ps: PortState, msg: Message, reason: DropReason | N
         ctx.net.reply_route(ps, False, msg.nack(code, src=st.address, detail=msg.dst))
 
 
-def deliver(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
+def deliver(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> None:
     """Execute a request addressed to this tile (or LOCAL, or broadcast) and answer it."""
     counters = ctx.st.counters
     if msg.flags & Flags.RESPONSE:
@@ -132,7 +133,7 @@ def deliver(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
             if cached is not None:
                 ctx.net.reply(ps, msg, cached)
             return
-    answer = _execute(ctx, handler, contract, ps, msg, now)
+    answer = _execute(ctx, handler, contract, msg, ps, now)
     if answer is None:
         return
     if dedup:
@@ -141,7 +142,7 @@ def deliver(ctx: AgentContext, ps: PortState, msg: Message, now: float) -> None:
 
 
 def _execute(
-    ctx: AgentContext, handler: Handler, contract: Contract, ps: PortState, msg: Message, now: float
+    ctx: AgentContext, handler: Handler, contract: Contract, msg: Message, ps: PortState, now: float
 ) -> m.Body | None:
     """Run ``handler``; the answer the flag rule gives (None: no answer)."""
     st = ctx.st
@@ -164,13 +165,13 @@ def _execute(
     return m.Ack(msg.type, msg.hops) if kind is m.Ack else reply
 
 
-def on_error(ctx: AgentContext, ps: PortState, err: ProtocolError, now: float) -> None:
+def on_error(ctx: AgentContext, err: ProtocolError, ps: PortState, now: float) -> None:
     """A frame that failed to decode (already counted by the port's decoder)."""
     if isinstance(err, HeaderError):
-        _on_intact_unusable(ctx, ps, err, now)
+        _on_intact_unusable(ctx, err, ps, now)
 
 
-def _on_intact_unusable(ctx: AgentContext, ps: PortState, err: HeaderError, now: float) -> None:
+def _on_intact_unusable(ctx: AgentContext, err: HeaderError, ps: PortState, now: float) -> None:
     """An intact frame we cannot execute (other version, type or schema; bad body).
 
     The header is trustworthy, so it is routed like any frame: forwarded as its

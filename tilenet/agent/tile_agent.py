@@ -258,7 +258,7 @@ class TileAgent:
 
     def _on_message(self, ps: PortState, msg: Message, now: float) -> None:
         """One decoded frame from port ``ps`` into the receive path."""
-        self._receive(self.ctx, ps, msg, now)
+        self._receive(self.ctx, msg, ps, now)
 
     async def _reader(self, ps: PortState) -> None:
         link = ps.link
@@ -288,7 +288,7 @@ class TileAgent:
                     self._on_message(ps, item, now)
                 else:
                     assert isinstance(item, ProtocolError)
-                    on_error(self.ctx, ps, item, now)
+                    on_error(self.ctx, item, ps, now)
             except Exception as exc:  # a bug on the receive path must not kill the tile
                 self.state.counters.handler_errors += 1
                 _log.error("receive_failed", tile=self.name, item=repr(item), error=repr(exc))
