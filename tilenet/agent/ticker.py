@@ -12,11 +12,11 @@ An agent attaches only while its setpoint period equals the ticker's; when a
 SetConfig changes its rate it detaches and runs its own loop (see
 :meth:`tilenet.agent.TileAgent.run`).
 
-Both clocks call a bound method by attribute lookup at every tick
-(``getattr(agent, "_tick")``), not the method object captured when attached,
-so an instance attribute that replaces it later (a test wrapping
-``agent._tick`` to record every setpoint) is what runs — on hardware-like
-own timers and under the shared ticker alike.
+Both clocks can look their tick up by attribute at every tick
+(:class:`LateBound` ``(agent, "_tick")``, or a bound method given as the tick),
+not the function captured when attached, so a replacement put there later (a
+test wrapping ``agent._tick`` to record every setpoint) is what runs — on
+hardware-like own timers and under the shared ticker alike.
 """
 
 from __future__ import annotations
@@ -26,30 +26,44 @@ from collections.abc import Callable
 
 import structlog
 
-__all__ = ["SharedTicker"]
+__all__ = ["DeadlineTimer", "LateBound", "SharedTicker", "TickFn"]
 
 _log = structlog.get_logger("tilenet.agent")
 
 TickFn = Callable[[float], None]
 
 
-class _LateBound:
-    """``tick(now)`` resolved by attribute lookup on every call (see the module docstring).
+def _unset(now: float) -> None:
+    raise RuntimeError("LateBound without a function called as a plain callable")
 
-    A bound method ``obj.name`` is called as ``getattr(obj, name)(now)``; any other
-    callable is called as it is.
+
+class LateBound:
+    """``tick(now)`` looked up as ``getattr(obj, name)`` on every call (module docstring).
+
+    ``LateBound(agent, "_tick")`` names the attribute explicitly (it may hold any
+    callable, e.g. a ``functools.partial``); :meth:`of` derives it from a bound
+    method, and calls any other callable as it is.
     """
 
     __slots__ = ("fn", "name", "obj")
 
-    def __init__(self, tick: TickFn) -> None:
+    def __init__(self, obj: object | None, name: str = "", fn: TickFn | None = None) -> None:
+        #: The object the tick is looked up on (None: call ``fn`` as it is).
+        self.obj = obj
+        self.name = name
+        self.fn: TickFn = fn if fn is not None else _unset
+
+    @classmethod
+    def of(cls, tick: TickFn | LateBound) -> LateBound:
+        """``tick`` itself if already late-bound; a bound method ``obj.name`` looked up
+        on ``obj`` at every call; any other callable called as it is."""
+        if isinstance(tick, LateBound):
+            return tick
         obj = getattr(tick, "__self__", None)
         name = getattr(tick, "__name__", None)
-        bound = obj is not None and name is not None and getattr(obj, name, None) == tick
-        #: The object a bound method is looked up on (None: call ``fn`` as it is).
-        self.obj: object | None = obj if bound else None
-        self.name: str = name if bound and name is not None else ""
-        self.fn: TickFn = tick
+        if obj is not None and name is not None and getattr(obj, name, None) == tick:
+            return cls(obj, name, tick)
+        return cls(None, "", tick)
 
     def __call__(self, now: float) -> None:
         obj = self.obj
@@ -66,15 +80,15 @@ class SharedTicker:
         if not period > 0:
             raise ValueError(f"ticker period must be > 0 s, got {period}")
         self.period = period
-        self._ticks: dict[int, _LateBound] = {}
+        self._ticks: dict[int, LateBound] = {}
         #: Times a tick ran more than one period late and the schedule was re-anchored.
         self.overruns = 0
         #: Ticks whose function raised (logged; the other agents still tick).
         self.errors = 0
 
-    def attach(self, key: int, tick: TickFn) -> None:
-        """Tick ``tick`` (a bound method is looked up on its object at every tick)."""
-        self._ticks[key] = _LateBound(tick)
+    def attach(self, key: int, tick: TickFn | LateBound) -> None:
+        """Tick ``tick`` (late-bound: see :meth:`LateBound.of`)."""
+        self._ticks[key] = LateBound.of(tick)
 
     def detach(self, key: int) -> None:
         self._ticks.pop(key, None)
@@ -98,7 +112,7 @@ class SharedTicker:
                 t0, k = loop.time(), 0
             now = loop.time()
             for tick in list(self._ticks.values()):
-                # Inline _LateBound.__call__: one frame less per agent per tick.
+                # LateBound.__call__ inlined: one frame less per agent per tick.
                 obj = tick.obj
                 try:
                     if obj is None:
@@ -121,11 +135,11 @@ class DeadlineTimer:
     its ``finally``, so it never outlives the agent.
     """
 
-    def __init__(self, period: float, tick: TickFn) -> None:
+    def __init__(self, period: float, tick: TickFn | LateBound) -> None:
         if not period > 0:
             raise ValueError(f"timer period must be > 0 s, got {period}")
         self.period = period
-        self._tick = _LateBound(tick)
+        self._tick = LateBound.of(tick)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._handle: asyncio.TimerHandle | None = None
         self._t0 = 0.0

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Mapping
+from functools import partial
 
 import structlog
 
@@ -53,7 +54,7 @@ from tilenet.agent.receive import on_error, on_message
 from tilenet.agent.setpoint_loop import tick
 from tilenet.agent.state import AgentCounters, AgentState
 from tilenet.agent.table import HANDLERS
-from tilenet.agent.ticker import DeadlineTimer, SharedTicker
+from tilenet.agent.ticker import DeadlineTimer, LateBound, SharedTicker, TickFn
 from tilenet.agent.watchdog import HeartbeatWatchdog
 from tilenet.geometry import ArrayGeometry
 from tilenet.motor_driver import Calibration, MotorDriver
@@ -115,10 +116,14 @@ class TileAgent:
             retime=self._retime,
         )
         self._receive = faults.receive(on_message)
+        #: One setpoint period, ``tick(now)``: the core's tick bound to this tile. The
+        #: clocks look it up here at every tick (a test may wrap it while running).
+        self._tick: TickFn = partial(tick, self.ctx)
+        self._clock_tick = LateBound(self, "_tick")
         self._stop = asyncio.Event()
         self._running = False
         #: Our own setpoint clock when not attached to a shared ticker.
-        self.timer = DeadlineTimer(st.period, self._tick)
+        self.timer = DeadlineTimer(st.period, self._clock_tick)
 
     # ------------------------------------------------------------------ views
 
@@ -187,7 +192,7 @@ class TileAgent:
         ticker, period = self.ticker, self.state.period
         if ticker is not None and abs(ticker.period - period) < 1e-12:
             self.timer.cancel()
-            ticker.attach(id(self), self._tick)
+            ticker.attach(id(self), self._clock_tick)
             return
         if ticker is not None:
             ticker.detach(id(self))
@@ -251,10 +256,6 @@ class TileAgent:
             _log.error("final_hold_failed", tile=self.name, error=repr(exc))
 
     # ------------------------------------------------------------------ I/O
-
-    def _tick(self, now: float) -> None:
-        """One setpoint period (the clocks look this method up at every tick)."""
-        tick(self.ctx, now)
 
     def _on_message(self, ps: PortState, msg: Message, now: float) -> None:
         """One decoded frame from port ``ps`` into the receive path."""
