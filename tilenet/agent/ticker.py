@@ -182,8 +182,14 @@ class DeadlineTimer:
         if now - (self._t0 + self._k * self.period) > self.period:
             self.overruns += 1
             self._t0, self._k = now, 0
+        tick = self._tick
+        obj = tick.obj
         try:
-            self._tick(now)
+            # LateBound.__call__ inlined, as in SharedTicker.run.
+            if obj is None:
+                tick.fn(now)
+            else:
+                getattr(obj, tick.name)(now)
         except Exception as exc:  # logged and counted; the next tick still comes
             self.errors += 1
             _log.error("tick_failed", t=now, error=repr(exc))
