@@ -1,4 +1,4 @@
-"""Options and plumbing shared by the array clients (``discover``, ``tile``, ``sim serve``).
+"""Options and plumbing shared by the array clients (``discover``, ``tile``, ``array``, ``run``).
 
 * ``--port URL`` names the array: a device path (``/dev/ttyACM0``, a pty path
   from ``tilenet sim serve``), ``serial://…``, ``socket://host:port`` or
@@ -6,10 +6,14 @@
   ``realtime=1``).
 * Parsers for ``R,C`` coordinates, ``RxC`` sizes and ``R,C=K`` yaw items raise
   ``argparse.ArgumentTypeError``, so a bad value is one line and exit code 2.
+* ``--array RxC`` is what the user *expects*; the array's shape is what
+  discovery finds (:func:`check_shape`). It is never sent to the tiles.
 * :func:`run_client` runs one async client function against the URL on the right
-  event loop and turns every expected failure into one line on stderr and a
-  non-zero exit code: 1 for a port that cannot be opened or an array that does
-  not answer, 3 for a refused command (Nack).
+  event loop (:func:`apps.runner.run_async`: Ctrl-C and SIGTERM cancel it, so
+  the client's clean-up runs) and turns every expected failure into one line on
+  stderr and the exit code of :mod:`apps.exit_codes`: 3 for a port that cannot
+  be opened or an array that does not answer, 4 for a refused command (the line
+  says what to do, :func:`refusal_line`).
 """
 
 from __future__ import annotations
@@ -22,37 +26,49 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 
 from apps.cli import UsageError
+from apps.exit_codes import EXIT_REFUSED, EXIT_UNREACHABLE
+from apps.runner import run_async
+from apps.values import number
+from firmware_proto.addresses import is_tile_address, tile_coord
+from firmware_proto.enums import NackCode
 from firmware_proto.link import LinkError, scheme_of, split_realtime
 from firmware_proto.session import Nacked, RetryPolicy, SessionError
 from tilenet.aliases import TileIndex
-from tilenet.host import ArrayClient
+from tilenet.host import ArrayClient, ArrayTopology
 
 __all__ = [
-    "EXIT_NACKED",
-    "EXIT_UNAVAILABLE",
+    "MAX_GRID",
     "add_array_option",
     "add_port_options",
     "add_tile_option",
+    "check_shape",
     "coord",
     "grid_size",
     "open_client",
+    "refusal_line",
     "run_client",
     "yaw_item",
 ]
 
-EXIT_UNAVAILABLE = 1
+#: The largest array the tools handle, rows and columns (coordinates 0..MAX_GRID − 1).
+MAX_GRID = 64
 #: First reply timeout on a real port (device, pty, socket), s: a host's USB stack and
 #: a loaded machine (or a real-time simulator on one) are slower than the wire figures.
 REAL_PORT_REPLY_TIMEOUT = 0.2
-EXIT_NACKED = 3
 
 
 def coord(text: str) -> TileIndex:
-    """``"R,C"`` → (row, col), both ≥ 0."""
+    """``"R,C"`` → (row, col), both 0..63."""
     match = re.fullmatch(r"\s*(\d+)\s*,\s*(\d+)\s*", text)
     if match is None:
         raise argparse.ArgumentTypeError(f"expected ROW,COL (e.g. 0,3), got {text!r}")
-    return int(match.group(1)), int(match.group(2))
+    row, col = int(match.group(1)), int(match.group(2))
+    if row >= MAX_GRID or col >= MAX_GRID:
+        raise argparse.ArgumentTypeError(
+            f"ROW and COL must be 0..{MAX_GRID - 1} (arrays are at most "
+            f"{MAX_GRID}x{MAX_GRID}), got {text!r}"
+        )
+    return row, col
 
 
 def grid_size(text: str) -> tuple[int, int]:
@@ -61,8 +77,10 @@ def grid_size(text: str) -> tuple[int, int]:
     if match is None:
         raise argparse.ArgumentTypeError(f"expected ROWSxCOLS (e.g. 4x4), got {text!r}")
     rows, cols = int(match.group(1)), int(match.group(2))
-    if not (1 <= rows <= 64 and 1 <= cols <= 64):
-        raise argparse.ArgumentTypeError(f"array size must be 1..64 x 1..64, got {rows}x{cols}")
+    if not (1 <= rows <= MAX_GRID and 1 <= cols <= MAX_GRID):
+        raise argparse.ArgumentTypeError(
+            f"array size must be 1..{MAX_GRID} x 1..{MAX_GRID}, got {rows}x{cols}"
+        )
     return rows, cols
 
 
@@ -101,7 +119,8 @@ def add_tile_option(
 
 
 def add_port_options(p: argparse.ArgumentParser) -> None:
-    """``--port`` (required), ``--array``, ``--root``, ``--root-yaw``, ``--timeout``."""
+    """``--port`` (required), ``--array``, ``--root``, ``--root-yaw``, ``--reply-timeout``,
+    ``--timeout``."""
     p.add_argument(
         "--port",
         required=True,
@@ -109,10 +128,15 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
         help="the array: /dev/ttyACM0, a pty path, socket://HOST:PORT or sim://4x4",
     )
     add_array_option(
-        p, default=None, help="expected array size (default: from a sim:// URL, else what answers)"
+        p,
+        default=None,
+        help="the size you expect; checked against what answers (default: what answers)",
     )
     add_tile_option(
-        p, "--root", help="coordinate given to the USB tile at enumeration (default 0,0)"
+        p,
+        "--root",
+        default=None,
+        help="coordinate of the tile on the USB cable (default 0,0, or as already enumerated)",
     )
     p.add_argument(
         "--root-yaw",
@@ -120,23 +144,79 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
         choices=range(4),
         default=0,
         metavar="K",
-        help="mounting yaw of the USB tile, quarter turns CCW (default 0)",
+        help="mounting yaw of the USB tile, quarter turns CCW, 0..3 (default 0)",
     )
     p.add_argument(
         "--reply-timeout",
-        type=float,
+        type=number(0.0, 10.0, lo_open=True, unit="s", what="a time"),
         default=None,
         metavar="S",
         help="first reply timeout per request, s, then 3 retries x1.5 "
-        "(default 0.2 for real ports; the spec's for sim://)",
+        "(default 0.2 on real ports, the protocol's on sim://)",
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
         default=30.0,
         metavar="S",
         help="give up after S seconds (default 30)",
     )
+
+
+def check_root(args: argparse.Namespace) -> None:
+    """``--root`` inside ``--array`` when both are given (before any work)."""
+    if args.array is not None and args.root is not None:
+        rows, cols = args.array
+        if not (args.root[0] < rows and args.root[1] < cols):
+            raise UsageError(
+                f"--root {args.root[0]},{args.root[1]} is outside the {rows}x{cols} --array"
+            )
+
+
+def check_shape(
+    topo: ArrayTopology,
+    expected: tuple[int, int] | None,
+    *,
+    root: TileIndex | None,
+    exact: bool,
+) -> None:
+    """Refuse what the tiles that answered contradict (a UsageError, one line).
+
+    * tiles answering outside the ``expected`` size (``--array``);
+    * with ``exact``, also an array that spans less than ``expected``;
+    * a ``root`` (``--root``, None when not given) under which the tiles do not
+      start at (0, 0): the USB tile is not where ``--root`` says in the array.
+    """
+    if not topo.tiles:
+        return
+    lo_r = min(r for r, _ in topo.tiles)
+    lo_c = min(c for _, c in topo.tiles)
+    rows = max(r for r, _ in topo.tiles) + 1
+    cols = max(c for _, c in topo.tiles) + 1
+    if root is not None and (lo_r, lo_c) != (0, 0):
+        at = (root[0] - lo_r, root[1] - lo_c)
+        raise UsageError(
+            f"--root {root[0]},{root[1]}: the tiles answered at rows {lo_r}..{rows - 1}, "
+            f"cols {lo_c}..{cols - 1}, so the USB tile is at {at} of a "
+            f"{rows - lo_r}x{cols - lo_c} array (rows and columns count from the "
+            f"north-west tile, 0,0); give --root {at[0]},{at[1]}"
+        )
+    if expected is None:
+        return
+    er, ec = expected
+    if rows > er or cols > ec:
+        far = max(topo.tiles, key=lambda rc: (rc[0] >= er or rc[1] >= ec, rc))
+        raise UsageError(
+            f"--array {er}x{ec} disagrees with the array: tile {far} answered, so it is at "
+            f"least {max(rows, er)}x{max(cols, ec)} ({len(topo.tiles)} tiles answered); "
+            "leave --array out to use what answers"
+        )
+    if exact and (rows, cols) != (er, ec):
+        raise UsageError(
+            f"--array {er}x{ec} disagrees with the array: the tiles that answered span "
+            f"{rows}x{cols} ({len(topo.tiles)} tiles); see which are missing with "
+            f"tilenet discover --array {er}x{ec}, or leave --array out"
+        )
 
 
 def _sim_grid(url: str) -> tuple[int, int] | None:
@@ -160,10 +240,46 @@ async def open_client(args: argparse.Namespace, url: str) -> AsyncIterator[Array
     if first is None and not sim:
         first = REAL_PORT_REPLY_TIMEOUT
     retry = RetryPolicy(first_timeout_s=first, min_timeout_s=0.05)
+    root = args.root if args.root is not None else (0, 0)
     async with ArrayClient.open(
-        url, root=args.root, root_yaw=args.root_yaw, grid=grid, retry=retry
+        url, root=root, root_yaw=args.root_yaw, grid=grid, retry=retry
     ) as client:
         yield client
+
+
+#: What to do about each refusal, after the code (``{port}``: the --port given).
+_HINTS: dict[NackCode, str] = {
+    NackCode.LATCHED: "its emergency-stop or watchdog latch is set (every tile is latched "
+    "once tilenet run ends); clear it with: tilenet array --port {port} resume --all",
+    NackCode.UNREACHABLE_POSE: "outside the tile's workspace: lower φ or change r, "
+    "or add --saturate to let the tile lower φ",
+    NackCode.JOINT_LIMIT: "a joint angle would pass the tile's limits",
+    NackCode.STRAIN_LIMIT: "the sheet would stretch too far against a neighbour's target: "
+    "move the neighbour first, or choose a closer pose",
+    NackCode.NO_ROUTE: "no working path to that tile: see tilenet discover --port {port}",
+    NackCode.HOP_LIMIT: "no working path to that tile: see tilenet discover --port {port}",
+    NackCode.NOT_ENUMERATED: "the tile has no coordinate yet: tilenet discover --port {port} "
+    "enumerates the array",
+    NackCode.VERSION_MISMATCH: "the firmware speaks another protocol version: update it "
+    "(versions: tilenet discover --port {port})",
+    NackCode.SCHEMA_MISMATCH: "the firmware has another message catalogue: update it "
+    "(versions: tilenet discover --port {port})",
+    NackCode.BUSY: "the tile is busy (e.g. storing a calibration): try again",
+    NackCode.NOT_CAPABLE: "this tile's firmware does not implement it",
+    NackCode.BAD_VALUE: "a value is out of the tile's range",
+    NackCode.NO_STAGED_MOVE: "nothing was staged under that batch",
+}
+
+
+def refusal_line(exc: Nacked, port: str) -> str:
+    """``refused: CODE (detail N) by tile (r, c) to Request — what to do``."""
+    src = exc.reply.src
+    who = f" by tile {tile_coord(src)}" if is_tile_address(src) else ""
+    hint = _HINTS.get(exc.code, "")
+    text = (
+        f"refused: {exc.code.name} (detail {exc.detail}){who} to {type(exc.request.body).__name__}"
+    )
+    return text + (f" — {hint.format(port=port)}" if hint else "")
 
 
 def run_client(
@@ -172,10 +288,7 @@ def run_client(
     main: Callable[[ArrayClient], Awaitable[int]],
 ) -> int:
     """Open ``args.port``, run ``main(client)`` within ``args.timeout`` s, map errors to exits."""
-    if not args.timeout > 0:
-        raise UsageError(f"--timeout must be > 0 s, got {args.timeout}")
-    if args.reply_timeout is not None and not args.reply_timeout > 0:
-        raise UsageError(f"--reply-timeout must be > 0 s, got {args.reply_timeout}")
+    check_root(args)
     url, realtime = split_realtime(args.port)
 
     async def body() -> int:
@@ -183,21 +296,19 @@ def run_client(
             return await main(client)
 
     try:
-        if realtime:
-            return asyncio.run(body())
-        from sim.virtual_array import run_virtual  # only sim:// URLs need the simulator
-
-        return run_virtual(body)
+        return run_async(body, virtual=not realtime)
     except LinkError as exc:
-        return _fail(name, f"cannot open {args.port}: {exc}", EXIT_UNAVAILABLE)
+        return fail(name, f"cannot open {args.port}: {exc}", EXIT_UNREACHABLE)
     except Nacked as exc:
-        return _fail(name, f"refused: {exc.code.name} (detail {exc.detail})", EXIT_NACKED)
+        return fail(name, refusal_line(exc, args.port), EXIT_REFUSED)
     except SessionError as exc:
-        return _fail(name, f"{args.port}: {exc}", EXIT_UNAVAILABLE)
+        return fail(name, f"{args.port}: {exc}", EXIT_UNREACHABLE)
     except TimeoutError:
-        return _fail(name, f"{args.port}: no result within {args.timeout} s", EXIT_UNAVAILABLE)
+        return fail(name, f"{args.port}: no result within {args.timeout} s", EXIT_UNREACHABLE)
 
 
-def _fail(name: str, message: str, code: int) -> int:
-    print(f"tilenet {name}: error: {message}", file=sys.stderr)
+def fail(name: str, message: str, code: int) -> int:
+    """Print ``tilenet NAME: error: MESSAGE`` on stderr; return ``code``."""
+    one_line = " ".join(message.split())  # a message never spans lines
+    print(f"tilenet {name}: error: {one_line}", file=sys.stderr)
     return code

@@ -1,21 +1,10 @@
 """``tilenet discover``: enumerate an array and print its topology as a grid.
 
-Makes the USB tile the root (Enumerate), walks GetNeighbours from it, reads each
-tile's Info and judges every link (:func:`tilenet.host.build_topology`). The grid
-shows each tile's mounting (the arrow is where the tile's own N faces in the
-array: ``^`` 0, ``<`` a quarter turn CCW, ``v`` a half turn, ``>`` three quarters)
-and each link between neighbours: ``---``/``|`` up, ``   ``/blank down or missing,
-``!!!``/``!`` miswired. ``??`` is a tile inside the grid that did not answer. Below
-it come the problems found and the firmware versions. ``--json`` prints the same
-as one JSON document. Exit code 0 if the array is complete and consistent, 4 if
-something is missing, down or miswired, 1 if the port cannot be opened or the
-USB tile does not answer.
-
-Examples::
-
-    tilenet discover --port /dev/ttyACM0
-    tilenet discover --port "$(tilenet sim serve --array 4x4 &)"   # a pty path
-    tilenet discover --port sim://4x4 --json
+Makes the USB tile the root (:meth:`~tilenet.host.ArrayClient.enumerate`, which
+never sends a grid size), walks GetNeighbours from it, reads each tile's Info
+and judges every link (:func:`tilenet.host.build_topology`). ``--array`` is an
+expectation: tiles answering outside it refuse it (exit 2), tiles inside it
+that do not answer are reported missing (exit 1).
 """
 
 from __future__ import annotations
@@ -25,15 +14,48 @@ import json
 from collections import Counter
 from typing import Any
 
-from apps.array_args import add_port_options, run_client
+from apps.array_args import add_port_options, check_shape, run_client
 from apps.cli import add_command
+from apps.exit_codes import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_REFUSED,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    EXIT_UNREACHABLE,
+    epilog,
+)
+from apps.values import number
 from firmware_proto.addresses import Port, neighbour_coord
 from firmware_proto.header import PROTOCOL_VERSION
 from firmware_proto.messages import SCHEMA_FINGERPRINT
 from tilenet.host import ArrayClient, ArrayTopology, LinkStatus
 
-EXIT_INCOMPLETE = 4
 _ARROW = {0: "^", 1: "<", 2: "v", 3: ">"}
+
+DESCRIPTION = """\
+Enumerate an array from the tile on the USB cable and print its topology.
+
+The grid shows each tile's mounting (the arrow is where the tile's own N faces
+in the array: ^ 0, < a quarter turn counter-clockwise, v a half turn, > three
+quarters) and each link between neighbours: --- and | up, blank down or
+missing, !!! and ! miswired. ?? is a tile inside the grid that did not answer.
+Below the grid: the problems found and the firmware versions. --json prints the
+same as one JSON document.
+
+The array's size is what answers. --array RxC says what you expect: a tile
+answering outside it is an error; tiles inside it that do not answer are listed
+as missing.
+
+Examples:
+  tilenet discover --port /dev/ttyACM0
+  tilenet discover --port sim://4x4 --json
+
+  # a virtual array on a pseudo-terminal, reached by a stable name:
+  tilenet sim serve --array 4x4 --link /tmp/tilenet-pty &
+  until [ -e /tmp/tilenet-pty ]; do sleep 0.2; done
+  tilenet discover --port /tmp/tilenet-pty
+"""
 
 
 def register(subparsers: Any) -> None:
@@ -41,16 +63,21 @@ def register(subparsers: Any) -> None:
         subparsers,
         "discover",
         help="enumerate an array and print its topology (coordinates, mounting, links, versions)",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(
+            ok="the array is complete and consistent",
+            failed="something is missing, down or miswired (listed)",
+            uses=(EXIT_OK, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_REFUSED, EXIT_SIGINT, EXIT_SIGTERM),
+        ),
     )
     add_port_options(p)
     p.add_argument("--json", action="store_true", help="print the topology as JSON")
     p.add_argument(
         "--settle",
-        type=float,
+        type=number(0.0, 10.0, unit="s", what="a time"),
         default=0.3,
         metavar="S",
-        help="seconds to let enumeration spread before walking (default 0.3)",
+        help="seconds to let enumeration spread before walking, 0..10 (default 0.3)",
     )
     p.set_defaults(func=run)
 
@@ -59,11 +86,12 @@ def run(args: argparse.Namespace) -> int:
     async def main(client: ArrayClient) -> int:
         await client.enumerate(settle_s=args.settle)
         topo = await client.discover()
+        check_shape(topo, args.array, root=args.root, exact=False)
         if args.json:
             print(json.dumps(topo.to_dict(), indent=2))
         else:
             print(render(topo))
-        return 0 if topo.complete else EXIT_INCOMPLETE
+        return EXIT_OK if topo.complete else EXIT_FAILED
 
     return run_client(args, "discover", main)
 

@@ -1,52 +1,72 @@
 """``tilenet run``: move an object to a target on a real (or virtual) tile array.
 
-Connects to the array on ``--port`` (a serial device such as /dev/ttyACM0, a
-pseudo-terminal, or any link URL such as ``sim://2x2``), tracks the object
-with ``--tracker`` (``natnet://HOST`` for OptiTrack, ``replay:FILE`` for a
-recording), and runs the coordinator until the object is within 15 mm of
-``--target`` for 1 s, leaves the array, cannot be routed, or ``--max-time``
-passes. Every tile is left in safe hold on exit (also on Ctrl-C).
+Every argument is checked before the port is opened (:func:`_prepare`). Then the
+array is enumerated and discovered once; its shape is what answered, and a
+given ``--array`` (size or geometry file) that disagrees is refused
+(:func:`apps.array_args.check_shape`). The controller is built for that shape
+and the coordinator (or the dry run) set up without enumerating again.
 
-``--dry-run`` enumerates and discovers the array, finds the start (from the
-tracker, or ``--start``), plans the route and validates every move against the
-workspace and the material constraint — without moving anything or arming the
-tiles' watchdog.
-
-Logs (structlog) go to stderr, JSON lines with ``--log-json``; the outcome goes
-to stdout (JSON with ``--json``). Exit status: 0 reached / dry run valid;
-1 not reached / dry run found problems; 2 bad arguments or configuration;
-3 the array or the tracker could not be reached.
+Ctrl-C and SIGTERM cancel the run (:func:`apps.runner.run_async`): the
+coordinator leaves every tile in safe hold on the way out, and the one line
+printed says how many acknowledged.
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
-import contextlib
+import importlib.util
 import json
 import logging
-import re
-import signal
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from apps.array_args import coord, grid_size
+from apps.array_args import check_shape, coord, grid_size, refusal_line
 from apps.cli import UsageError, add_command
+from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_REFUSED, EXIT_UNREACHABLE, epilog
 from apps.logs import configure_logging
+from apps.runner import note_on_interrupt, run_async
+from apps.values import input_file, integer, number, output_file, point
 from firmware_proto.link import LinkError, open_link
-from firmware_proto.session import HostSession, SessionError
+from firmware_proto.session import HostSession, Nacked, SessionError
 from tilenet.aliases import NEUTRAL_POSE
 from tilenet.control import Controller, ControllerConfig, TargetError, load_controller_config
 from tilenet.coordinator import Coordinator, DryRunReport, RunOutcome, dry_run, open_recorder
+from tilenet.coordinator.events import Event, EventKind, EventSink
 from tilenet.geometry import ArrayGeometry, ConfigError, load_array_geometry
 from tilenet.host import DEFAULT_RETRY, ArrayClient
 from tilenet.regions import RegionPartition
 from tilenet.tracking import ObjectTracker, TrackingError, load_transform, tracker_from_url
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_UNREACHABLE = 0, 1, 2, 3
+DESCRIPTION = """\
+Move an object to a target on a tile array.
 
-_SIZE = re.compile(r"^\d+[xX]\d+$")
+Connects to the array on --port (a serial device such as /dev/ttyACM0, a
+pseudo-terminal from tilenet sim serve, or a link URL such as sim://2x2),
+tracks the object with --tracker (natnet://HOST for OptiTrack Motive,
+replay:FILE for a recording), and runs until the object is within 15 mm of
+--target for 1 s, leaves the array, cannot be routed, or --max-time passes.
+Every tile is left in safe hold on exit, also on Ctrl-C and SIGTERM; the tiles'
+watchdog then latches them (tilenet array --port P resume --all clears it).
+
+The array's size is what answers enumeration; --array RxC (or a geometry TOML
+file) is checked against it. --calibration reads the mocap-to-array transform
+written by tilenet calibrate.
+
+--dry-run enumerates and discovers the array, finds the start (from the
+tracker, or --start), plans the route and validates every move against the
+workspace and the material constraint, without moving anything or arming the
+tiles' watchdog.
+
+Logs go to stderr (JSON lines with --log-json); the outcome to stdout (JSON
+with --json). Negative coordinates need no '=': --start -130.5,130.5.
+
+Examples:
+  tilenet run --port /dev/ttyACM0 --tracker natnet://192.0.2.10 --object-id 1 \\
+      --target 150.5,-110.5
+  tilenet run --port sim://2x2 --start -130.5,130.5 --target 130.5,130.5 --dry-run
+"""
 
 
 def register(subparsers: Any) -> None:
@@ -54,26 +74,50 @@ def register(subparsers: Any) -> None:
         subparsers,
         "run",
         help="move an object to a target on a tile array (or --dry-run to plan and validate)",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(
+            ok="the target reached (dry run: the plan is valid)",
+            failed="not reached (dry run: problems found, listed)",
+        ),
     )
     p.add_argument("--port", required=True, help="array link: /dev/ttyACM0, a pty, sim://2x2")
     p.add_argument("--tracker", help="natnet://HOST[:PORT] or replay:FILE")
-    p.add_argument("--object-id", type=int, default=1, help="rigid-body id of the object")
     p.add_argument(
-        "--target", required=True, help="X,Y target in mm, array frame (negative: --target=-150,20)"
+        "--object-id", type=integer(0, 2**31 - 1), default=1, help="rigid-body id of the object"
     )
     p.add_argument(
-        "--start", help="X,Y start in mm for a dry run without a tracker (--start=-130,130)"
+        "--target", required=True, type=point, metavar="X,Y", help="target, mm, array frame"
     )
-    p.add_argument("--array", default="2x2", help="ROWSxCOLS or an array geometry TOML file")
     p.add_argument(
-        "--root", type=coord, default=(0, 0), help="ROW,COL of the tile on the USB cable"
+        "--start", type=point, metavar="X,Y", help="start, mm, for a dry run without a tracker"
     )
-    p.add_argument("--root-yaw", type=int, default=0, choices=range(4), help="its quarter turns")
-    p.add_argument("--config", type=Path, help="controller configuration TOML file")
-    p.add_argument("--calibration", type=Path, help="mocap → array transform (tilenet calibrate)")
-    p.add_argument("--max-time", type=float, default=None, help="give up after S seconds")
-    p.add_argument("--record", type=Path, help="record the run: JSON lines, or MCAP for *.mcap")
+    p.add_argument(
+        "--array",
+        default=None,
+        metavar="RxC|FILE",
+        help="the size you expect (checked against what answers), or an array geometry TOML",
+    )
+    p.add_argument(
+        "--root", type=coord, default=None, help="ROW,COL of the tile on the USB cable (0,0)"
+    )
+    p.add_argument(
+        "--root-yaw", type=int, default=0, choices=range(4), help="its quarter turns, 0..3"
+    )
+    p.add_argument("--config", type=input_file, help="controller configuration TOML file")
+    p.add_argument(
+        "--calibration",
+        type=input_file,
+        help="mocap → array transform, the JSON written by tilenet calibrate",
+    )
+    p.add_argument(
+        "--max-time",
+        type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
+        default=None,
+        help="give up after S seconds",
+    )
+    p.add_argument(
+        "--record", type=output_file, help="record the run: JSON lines, or MCAP for *.mcap"
+    )
     p.add_argument("--dry-run", action="store_true", help="plan and validate; move nothing")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument("--log-json", action="store_true", help="structured logs as JSON lines")
@@ -81,62 +125,117 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def parse_pair(text: str, what: str) -> tuple[float, float]:
-    """``"X,Y"`` → (x, y) floats; a UsageError naming ``what`` otherwise."""
-    parts = text.split(",")
+@dataclass
+class _Plan:
+    """What the arguments asked for, checked: all but the array's shape."""
+
+    expected: tuple[int, int] | None
+    geometry_file: ArrayGeometry | None
+    config: ControllerConfig
+    tracker: ObjectTracker | None
+
+
+def parse_array(text: str) -> tuple[tuple[int, int] | None, ArrayGeometry | None]:
+    """``--array``: (a size, None) for ``ROWSxCOLS``, (its size, the geometry) for a TOML file."""
     try:
-        if len(parts) != 2:
-            raise ValueError
-        return (float(parts[0]), float(parts[1]))
-    except ValueError:
-        raise UsageError(f"{what} must be two numbers A,B, got {text!r}") from None
-
-
-def parse_array(text: str) -> ArrayGeometry:
-    """``ROWSxCOLS`` (default geometry) or a TOML file."""
-    if _SIZE.match(text.strip()):
-        try:
-            rows, cols = grid_size(text)
-        except argparse.ArgumentTypeError as exc:
+        return grid_size(text), None
+    except argparse.ArgumentTypeError as exc:
+        path = Path(text)
+        if "x" in text.lower() and not path.suffix:
             raise UsageError(f"--array: {exc}") from None
-        return ArrayGeometry(rows=rows, cols=cols)
-    path = Path(text)
-    if not path.exists():
-        raise UsageError(f"--array must be ROWSxCOLS or an existing TOML file, got {text!r}")
-    return load_array_geometry(path)
+        if not path.is_file():
+            raise UsageError(
+                f"--array must be ROWSxCOLS or an existing TOML file, got {text!r}"
+            ) from None
+    geometry = load_array_geometry(path)
+    return (geometry.rows, geometry.cols), geometry
 
 
-def run(args: argparse.Namespace) -> int:
-    configure_logging(
-        json_logs=args.log_json, level=logging.WARNING if args.quiet else logging.INFO
-    )
+def _prepare(args: argparse.Namespace) -> _Plan:
+    """Check every argument (a UsageError, one line) before any port is opened."""
     try:
-        geometry = parse_array(args.array)
+        expected, geometry = parse_array(args.array) if args.array else (None, None)
         config = load_controller_config(args.config) if args.config else ControllerConfig()
-        target = parse_pair(args.target, "--target")
-        start = parse_pair(args.start, "--start") if args.start else None
-        controller = Controller(RegionPartition(geometry), target, config)
         transform = load_transform(args.calibration) if args.calibration else None
         tracker: ObjectTracker | None = None
         if args.tracker:
+            _check_replay(args.tracker)
             tracker = tracker_from_url(
                 args.tracker, object_id=args.object_id, array_from_mocap=transform
             )
-    except (ConfigError, TargetError, TrackingError) as exc:
+    except (ConfigError, TrackingError) as exc:
         raise UsageError(str(exc)) from None
-    if tracker is None and not (args.dry_run and start is not None):
+    if tracker is None and not (args.dry_run and args.start is not None):
         raise UsageError("--tracker is required (a dry run may give --start instead)")
+    if expected is not None:
+        if args.root is not None and not (
+            args.root[0] < expected[0] and args.root[1] < expected[1]
+        ):
+            raise UsageError(f"--root {args.root} is outside the {expected[0]}x{expected[1]} array")
+        _controller(ArrayGeometry(rows=expected[0], cols=expected[1]), args, config)
+    mcap = args.record is not None and args.record.suffix == ".mcap" and not args.dry_run
+    if mcap and importlib.util.find_spec("mcap") is None:
+        raise UsageError(
+            "--record *.mcap needs the mcap extra: .venv/bin/pip install -e '.[mcap]' "
+            "(or record JSON lines: --record run.jsonl)"
+        )
+    return _Plan(expected, geometry, config, tracker)
+
+
+def _check_replay(url: str) -> None:
+    if url.startswith("replay:"):
+        path = Path(url.removeprefix("replay:").split("?", 1)[0])
+        if not path.is_file():
+            raise UsageError(f"--tracker {url}: no such recording {str(path)!r}")
+
+
+def _controller(
+    geometry: ArrayGeometry, args: argparse.Namespace, config: ControllerConfig
+) -> Controller:
     try:
-        return asyncio.run(_main(args, geometry, controller, tracker, start))
-    except asyncio.CancelledError:
-        print("tilenet run: stopped (SIGTERM); tiles left in safe hold", file=sys.stderr)
-        return 143
+        return Controller(RegionPartition(geometry), args.target, config)
+    except TargetError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = _prepare(args)
+    configure_logging(
+        json_logs=args.log_json, level=logging.WARNING if args.quiet else logging.INFO
+    )
+    if args.dry_run:
+        note_on_interrupt("dry run: nothing was moved")
+    try:
+        # Real time even for sim:// (the tracker, a recording or Motive, runs on the wall clock).
+        return run_async(lambda: _main(args, plan))
     except Exception as exc:
-        known = [e for e in _leaves(exc) if isinstance(e, _UNREACHABLE)]
-        if not known:
-            raise
-        print(f"tilenet run: error: {known[0]}", file=sys.stderr)
-        return EXIT_UNREACHABLE
+        return _failure(args, plan, exc)
+
+
+def _failure(args: argparse.Namespace, plan: _Plan, exc: Exception) -> int:
+    """One line for the failures reaching the array or the tracker; anything else re-raised."""
+    leaves = _leaves(exc)
+    nacked = next((e for e in leaves if isinstance(e, Nacked)), None)
+    if nacked is not None:
+        return _error(refusal_line(nacked, args.port), EXIT_REFUSED)
+    known = next((e for e in leaves if isinstance(e, _UNREACHABLE)), None)
+    if known is None:
+        raise exc
+    if isinstance(known, LinkError):
+        return _error(f"cannot open {args.port}: {known}", EXIT_UNREACHABLE)
+    if isinstance(known, TimeoutError):
+        wait = plan.config.runtime.first_sample_s
+        return _error(
+            f"no sample of rigid body {args.object_id} from {args.tracker} within {wait:g} s: "
+            "is Motive streaming to this host, and is the rigid-body id right?",
+            EXIT_UNREACHABLE,
+        )
+    return _error(str(known) or type(known).__name__, EXIT_UNREACHABLE)
+
+
+def _error(text: str, code: int) -> int:
+    print(f"tilenet run: error: {' '.join(text.split())}", file=sys.stderr)
+    return code
 
 
 #: Failures reaching the array or the tracker (reported in one line, exit 3).
@@ -153,31 +252,43 @@ def _leaves(exc: BaseException) -> list[BaseException]:
     return out
 
 
-async def _main(
-    args: argparse.Namespace,
-    geometry: ArrayGeometry,
-    controller: Controller,
-    tracker: ObjectTracker | None,
-    start: tuple[float, float] | None,
-) -> int:
-    grid = (geometry.rows, geometry.cols)
-    loop = asyncio.get_running_loop()
-    me = asyncio.current_task()
-    if me is not None:
-        # SIGTERM (a service manager, `kill`) ends the run as Ctrl-C does: cancelled,
-        # so every tile is put in safe hold on the way out.
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(signal.SIGTERM, me.cancel)
+async def _main(args: argparse.Namespace, plan: _Plan) -> int:
     link = await open_link(args.port)
     try:
         # HostSession starts its seqs at random: the tiles' duplicate filter remembers
         # (HOST, seq) pairs for 2 s, and another program (tilenet discover) may have
         # used the low ones just before.
         async with HostSession(link, retry=DEFAULT_RETRY) as session:
-            client = ArrayClient(session, root=args.root, root_yaw=args.root_yaw, grid=grid)
-            return await _with_client(args, client, geometry, controller, tracker, start)
+            client = ArrayClient(
+                session, root=args.root or (0, 0), root_yaw=args.root_yaw, grid=plan.expected
+            )
+            geometry = await _learn_shape(client, args, plan)
+            controller = _controller(geometry, args, plan.config)
+            return await _with_client(args, client, geometry, controller, plan.tracker)
     finally:
         await link.close()
+
+
+async def _learn_shape(client: ArrayClient, args: argparse.Namespace, plan: _Plan) -> ArrayGeometry:
+    """Enumerate and discover; the geometry of the shape that answered (or the file's)."""
+    await client.enumerate(settle_s=plan.config.runtime.enumerate_settle_s)
+    topo = await client.discover()
+    check_shape(topo, plan.expected, root=args.root, exact=True)
+    rows = max(r for r, _ in topo.tiles) + 1
+    cols = max(c for _, c in topo.tiles) + 1
+    client.grid = (rows, cols)
+    if plan.geometry_file is not None:
+        return plan.geometry_file
+    return ArrayGeometry(rows=rows, cols=cols)
+
+
+class _SafeHoldNote:
+    """Turns the coordinator's ``safe_hold`` event into the line an interruption prints."""
+
+    def __call__(self, event: Event) -> None:
+        if event.kind is EventKind.SAFE_HOLD:
+            tiles, of = event.fields["tiles"], event.fields["of"]
+            note_on_interrupt(f"{tiles} of {of} tiles left in safe hold")
 
 
 async def _with_client(
@@ -186,22 +297,30 @@ async def _with_client(
     geometry: ArrayGeometry,
     controller: Controller,
     tracker: ObjectTracker | None,
-    start: tuple[float, float] | None,
 ) -> int:
     if args.dry_run:
-        if start is not None or tracker is None:
-            report = await dry_run(client, controller, geometry, start=start)
+        if args.start is not None or tracker is None:
+            report = await dry_run(
+                client, controller, geometry, start=args.start, enumerate_array=False
+            )
         else:
             async with tracker:
-                report = await dry_run(client, controller, geometry, tracker=tracker)
+                report = await dry_run(
+                    client, controller, geometry, tracker=tracker, enumerate_array=False
+                )
         _print_dry_run(report, as_json=args.json)
         return EXIT_OK if report.ok else EXIT_FAILED
     assert tracker is not None
     header = {"rows": geometry.rows, "cols": geometry.cols, "target": list(controller.target)}
     recorder = open_recorder(args.record, header=header) if args.record else None
+    events = EventSink()
+    events.subscribe(_SafeHoldNote())
     try:
         async with tracker:
-            coordinator = Coordinator(client, tracker, controller, geometry, recorder=recorder)
+            coordinator = Coordinator(
+                client, tracker, controller, geometry, recorder=recorder, events=events
+            )
+            await coordinator.setup(enumerate_array=False)
             outcome = await coordinator.run(max_time_s=args.max_time)
     finally:
         if recorder is not None:
@@ -219,6 +338,7 @@ def _print_outcome(outcome: RunOutcome, *, as_json: bool) -> None:
     print("path: " + " → ".join(str(r) for r in outcome.path))
     if outcome.dead_tiles:
         print(f"dead tiles: {list(outcome.dead_tiles)}")
+    print("every tile left in safe hold; tilenet array --port PORT resume --all clears the latch")
 
 
 def _fmt_pose(p: tuple[float, float, float]) -> str:

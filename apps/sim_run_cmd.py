@@ -1,23 +1,8 @@
 """``tilenet sim run``: one closed-loop manipulation run in simulation.
 
 Runs the coordinator, real tile agents on the simulated bus, the motors and the
-surface physics together (:mod:`sim.closed_loop`) and moves an object to a
-target, or round one of the paper's cyclic tasks::
-
-    tilenet sim run --array 2x2 --object puck --start -130.5,130.5 --target 150.5,-110.5
-    tilenet sim run --object puck --cycle tiles --cycles 3
-    tilenet sim run --object sphere --cycle material --phi-meaning plate_tilt
-
-Virtual time by default (as fast as the CPU allows, deterministic for
-``--seed``); ``--realtime`` runs on the wall clock. Progress is shown on a
-terminal (rich); the outcome (reached or not, time, path of regions) is printed
-(JSON with ``--json``), and ``--out DIR`` (default ``out/sim``) receives
-``trajectory.png`` (array outline, regions, path, start and targets),
-``run.json`` (the outcome, every leg, events and the trajectory) and
-``run.jsonl`` (the coordinator's record: every command and the pose each tile
-actually took).
-
-Exit status: 0 every target reached; 1 not reached; 2 bad arguments.
+surface physics together (:mod:`sim.closed_loop`); every argument, and the
+output folder, is checked before the simulation starts.
 """
 
 from __future__ import annotations
@@ -25,28 +10,38 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import re
 import sys
 from pathlib import Path
 from typing import Any
 
 from apps.array_args import add_array_option
 from apps.cli import UsageError, add_command
+from apps.exit_codes import EXIT_FAILED, EXIT_OK, epilog
 from apps.logs import configure_logging
+from apps.values import input_file, integer, make_output_dir, number, point
 
-EXIT_REACHED, EXIT_NOT_REACHED = 0, 1
+EXIT_REACHED, EXIT_NOT_REACHED = EXIT_OK, EXIT_FAILED
 
-_POINT = re.compile(r"^\s*(-?\d+(?:\.\d*)?)\s*,\s*(-?\d+(?:\.\d*)?)\s*$")
 OBJECTS = ("cube", "puck", "sphere", "tetrahedron")
-_NEGATIVE_POINT = re.compile(r"^-\d*\.?\d+(?:\s*,\s*-?\d*\.?\d+)?$")
 
+DESCRIPTION = """\
+One closed-loop manipulation run in simulation: the coordinator, the tile agents
+on the simulated bus, the motors and the surface physics together, moving an
+object to a target or round one of the paper's cyclic tasks.
 
-def point(text: str) -> tuple[float, float]:
-    """``"X,Y"`` (mm) → (x, y)."""
-    match = _POINT.match(text)
-    if match is None:
-        raise argparse.ArgumentTypeError(f"expected X,Y in mm (e.g. 150.5,-110.5), got {text!r}")
-    return float(match.group(1)), float(match.group(2))
+Virtual time by default (as fast as the CPU allows, deterministic for --seed);
+--realtime runs on the wall clock. Progress is shown on a terminal; the outcome
+(reached or not, time, path of regions) is printed (JSON with --json), and
+--out DIR (default out/sim) receives trajectory.png (array outline, regions,
+path, start and targets), run.json (the outcome, every leg, events and the
+trajectory) and run.jsonl (the coordinator's record: every command and the pose
+each tile took).
+
+Examples:
+  tilenet sim run --array 2x2 --object puck --start -130.5,130.5 --target 150.5,-110.5
+  tilenet sim run --object puck --cycle tiles --cycles 3
+  tilenet sim run --object sphere --cycle material --phi-meaning plate_tilt
+"""
 
 
 def register(sim_sub: Any) -> None:
@@ -54,7 +49,9 @@ def register(sim_sub: Any) -> None:
         sim_sub,
         "run",
         help="closed-loop run: coordinator, agents, bus and physics together",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(ok="every target reached", failed="not reached", uses=(0, 1, 130)),
+        full_name="sim run",
     )
     add_array_option(p, default=(2, 2))
     p.add_argument("--object", choices=OBJECTS, default="puck", help="object (puck)")
@@ -80,8 +77,12 @@ def register(sim_sub: Any) -> None:
         help="the paper's cyclic tasks: tile to tile round the array, or strip to strip "
         "through the material, tiles discouraged in the plan (instead of --target)",
     )
-    p.add_argument("--cycles", type=int, default=3, metavar="N", help="laps of --cycle (3)")
-    p.add_argument("--seed", type=int, default=0, help="seed for bus, tracker and physics (0)")
+    p.add_argument(
+        "--cycles", type=integer(1, 1000), default=3, metavar="N", help="laps of --cycle (3)"
+    )
+    p.add_argument(
+        "--seed", type=integer(0, 2**32 - 1), default=0, help="seed for bus, tracker, physics (0)"
+    )
     p.add_argument(
         "--physics",
         choices=("25d", "mujoco"),
@@ -94,22 +95,34 @@ def register(sim_sub: Any) -> None:
         default=None,
         help="how the pose table's φ is read (default: the table's own, or the config's)",
     )
-    p.add_argument("--config", type=Path, default=None, help="controller configuration TOML")
+    p.add_argument("--config", type=input_file, default=None, help="controller configuration TOML")
     p.add_argument(
         "--realtime", action="store_true", help="run on the wall clock (default virtual time)"
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
         default=120.0,
         metavar="S",
         help="give up after S simulated seconds (default 120)",
     )
-    p.add_argument("--noise", type=float, default=0.0, metavar="MM", help="tracker noise, mm")
-    p.add_argument("--latency", type=float, default=0.0, metavar="S", help="tracker latency, s (0)")
+    p.add_argument(
+        "--noise",
+        type=number(0.0, 1000.0, unit="mm", what="a distance"),
+        default=0.0,
+        metavar="MM",
+        help="tracker noise, mm (0)",
+    )
+    p.add_argument(
+        "--latency",
+        type=number(0.0, 10.0, unit="s", what="a time"),
+        default=0.0,
+        metavar="S",
+        help="tracker latency, s (0)",
+    )
     p.add_argument(
         "--pose-rate",
-        type=float,
+        type=number(0.0, lo_open=True, unit="Hz", what="a rate"),
         default=100.0,
         metavar="HZ",
         help="how often the physics reads the motors' poses (100 Hz)",
@@ -118,10 +131,6 @@ def register(sim_sub: Any) -> None:
     p.add_argument("--no-figure", action="store_true", help="do not write trajectory.png")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument("--log", action="store_true", help="coordinator logs (warnings) to stderr")
-
-    # So that ``--start -130.5,130.5`` reads as a value, not an unknown option:
-    # argparse only takes "-123" / "-1.5" for negative numbers, not a pair.
-    p._negative_number_matcher = _NEGATIVE_POINT
     p.set_defaults(func=run)
 
 
@@ -137,12 +146,6 @@ def _spec(args: argparse.Namespace) -> Any:
         raise UsageError("give either --target or --cycle, not both")
     if args.cycle is None and not args.target:
         raise UsageError("give a --target X,Y (or a --cycle)")
-    if not args.timeout > 0:
-        raise UsageError(f"--timeout must be > 0 s, got {args.timeout}")
-    if not args.pose_rate > 0:
-        raise UsageError(f"--pose-rate must be > 0 Hz, got {args.pose_rate}")
-    if args.noise < 0 or args.latency < 0:
-        raise UsageError("--noise and --latency must be >= 0")
     try:
         config = (
             load_controller_config(args.config) if args.config is not None else ControllerConfig()
@@ -194,6 +197,7 @@ def _spec(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     spec = _spec(args)
+    make_output_dir(args.out, "--out")  # before the simulation, not after it
     configure_logging(level=logging.WARNING if args.log else logging.CRITICAL)
     from sim.closed_loop import Progress, simulate
 
@@ -229,7 +233,6 @@ def run(args: argparse.Namespace) -> int:
             result = simulate(spec, on_progress=progress_cb)
     else:
         result = simulate(spec)
-    args.out.mkdir(parents=True, exist_ok=True)
     record = result.to_dict()
     figure = None
     if not args.no_figure:

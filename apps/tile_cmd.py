@@ -1,29 +1,11 @@
 """``tilenet tile``: one command to one tile, for bring-up.
 
-The USB tile is enumerated first when it reports it is not (``--enumerate auto``,
-the default), so every tile can be addressed by its coordinate. Actions:
-
-* ``ping [--count N]`` — round-trip time of each Ping (ms) and the hop count;
-* ``pose DELTA PHI R [--saturate] [--wait]`` — move to (δ rad, φ rad, r mm) in
-  the array frame; prints the pose taken (φ lowered if saturated);
-* ``hold`` — safe hold at the measured angles; ``stop`` — decelerate and hold;
-* ``vibrate [--amplitude MM] [--frequency HZ]`` — amplitude 0 stops it;
-* ``estop [--all]`` — emergency stop (latched); ``resume`` clears the latches;
-* ``state`` — the StateReport (pose, joint targets and readings, mode, faults,
-  counters);
-* ``calibrate`` — show the stored encoder calibration; with ``--zero Z1,Z2,Z3``
-  (counts 0..16383) and ``--reversed 1,3`` store one; with ``--reference
-  T1,T2,T3`` (rad) compute the zero under which the legs' present readings are
-  those joint angles (hold the legs at a known posture first) and store it.
-
-Exit codes: 0 done, 1 port unavailable or no answer, 2 bad option, 3 refused
-(the Nack code is printed).
-
-Examples::
-
-    tilenet tile --port /dev/ttyACM0 --tile 0,1 ping --count 5
-    tilenet tile --port /dev/pts/7 --tile 3,3 pose 0.5 0.2 100 --wait
-    tilenet tile --port sim://2x2 --tile 1,1 state
+An array that is already enumerated is used as it is (:meth:`ArrayClient.attach`:
+no re-enumeration of a running array); one that is not is enumerated first.
+A ``--tile`` other than the root is looked up by one GetNeighbours walk
+(:meth:`ArrayClient.survey`), so a tile that is not there is said so. A command
+that moves the tile (``pose``, ``vibrate``) leaves it in safe hold (Hold) when
+interrupted by Ctrl-C, SIGTERM or ``--timeout``.
 """
 
 from __future__ import annotations
@@ -31,19 +13,60 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from apps.array_args import add_port_options, add_tile_option, run_client
 from apps.cli import UsageError, add_command
+from apps.exit_codes import epilog
+from apps.runner import note_on_interrupt
+from apps.values import integer, wire_value
+from firmware_proto import messages as msgs
 from firmware_proto.enums import Fault, TileMode
 from firmware_proto.messages import ENCODER_COUNTS, Ack
+from firmware_proto.session import SessionError
 from tilenet.aliases import TileIndex
 from tilenet.host import ArrayClient
 from tilenet.host import requests as rq
 from tilenet.host.requests import TileRequest
 
 _ENCODER_LSB = 2 * math.pi / ENCODER_COUNTS
+#: Loop seconds the Hold sent on an interruption may take.
+HOLD_ON_INTERRUPT_S = 1.0
+
+DESCRIPTION = """\
+Send one command to one tile, for bring-up.
+
+Actions:
+  ping [--count N]     round-trip time of each Ping (ms) and the hop count
+  pose DELTA PHI R     move to (δ rad, φ rad, r mm) in the array frame; prints the
+                       pose taken (φ lowered with --saturate); --wait until it stops
+  hold                 safe hold at the measured angles
+  stop                 decelerate and hold
+  vibrate              oscillate r (--amplitude MM, --frequency HZ; amplitude 0 stops)
+  estop [--all]        emergency stop, latched until resume
+  resume               clear the emergency-stop and watchdog latches
+  state                the tile's mode, pose, joint angles, faults and counters
+  calibrate            show the stored encoder calibration; --zero Z1,Z2,Z3 (counts
+                       0..16383) and --reversed 1,3 store one; --reference T1,T2,T3
+                       (rad) computes the zero under which the legs now read those
+                       joint angles (hold the legs at a known posture first)
+
+An array that is already enumerated is used as it is (--enumerate always forces
+a new enumeration); a tile that is not in the array is reported as such. A tile
+moved by pose or vibrate is left in safe hold if the command is interrupted
+(Ctrl-C, SIGTERM, --timeout). Every tile of the array: tilenet array.
+
+Negative values need no '=': tilenet tile --port P pose -1.2 0.2 100
+
+Examples:
+  tilenet tile --port /dev/ttyACM0 --tile 0,1 ping --count 5
+  tilenet tile --port /dev/ttyACM0 --tile 3,3 pose 0.5 0.2 100 --wait
+  tilenet tile --port sim://2x2 --tile 1,1 state
+"""
+
+#: Actions that move the tile: held when interrupted.
+MOVES = frozenset({"pose", "vibrate"})
 
 
 def _floats3(text: str) -> tuple[float, float, float]:
@@ -83,7 +106,8 @@ def register(subparsers: Any) -> None:
         subparsers,
         "tile",
         help="send one bring-up command to one tile (ping, pose, hold, vibrate, estop, state, ...)",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(ok="the command was answered (acknowledged, or the reply printed)"),
     )
     add_port_options(p)
     add_tile_option(p, "--tile", help="the tile (default: the root)", default=None)
@@ -95,18 +119,36 @@ def register(subparsers: Any) -> None:
     )
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     ping = actions.add_parser("ping", help="round-trip time")
-    ping.add_argument("--count", type=int, default=1, help="how many pings (default 1)")
+    ping.add_argument(
+        "--count", type=integer(1, 10_000), default=1, help="how many pings, 1..10000 (default 1)"
+    )
     pose = actions.add_parser("pose", help="move to (δ rad, φ rad, r mm), array frame")
-    pose.add_argument("delta", type=float, help="δ, rad, from array +x (east) CCW")
-    pose.add_argument("phi", type=float, help="φ, rad: polar angle of O_E (plate tilts 2φ)")
-    pose.add_argument("r", type=float, help="r, mm")
+    pose.add_argument(
+        "delta", type=wire_value(msgs.SetPose, "delta", what="δ"), help="δ, rad, from +x CCW"
+    )
+    pose.add_argument(
+        "phi",
+        type=wire_value(msgs.SetPose, "phi", what="φ"),
+        help="φ, rad: polar angle of the end-effector centre (the plate tilts 2φ)",
+    )
+    pose.add_argument("r", type=wire_value(msgs.SetPose, "r", what="r"), help="r, mm")
     pose.add_argument("--saturate", action="store_true", help="lower φ instead of refusing")
     pose.add_argument("--wait", action="store_true", help="wait until the move ends")
     actions.add_parser("hold", help="safe hold at the measured angles")
     actions.add_parser("stop", help="decelerate at acc_max and hold")
     vib = actions.add_parser("vibrate", help="oscillate r (amplitude 0 stops)")
-    vib.add_argument("--amplitude", type=float, default=10.0, help="mm (default 10)")
-    vib.add_argument("--frequency", type=float, default=10.0, help="Hz (default 10)")
+    vib.add_argument(
+        "--amplitude",
+        type=wire_value(msgs.Vibrate, "amplitude", what="amplitude"),
+        default=10.0,
+        help="mm, 0..100 (default 10)",
+    )
+    vib.add_argument(
+        "--frequency",
+        type=wire_value(msgs.Vibrate, "frequency", what="frequency"),
+        default=10.0,
+        help="Hz, 0..100 (default 10)",
+    )
     estop = actions.add_parser("estop", help="emergency stop (latched until resume)")
     estop.add_argument("--all", action="store_true", help="every tile (broadcast)")
     actions.add_parser("resume", help="clear the emergency-stop and watchdog latches")
@@ -127,32 +169,66 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.action == "ping" and not 1 <= args.count <= 10_000:
-        raise UsageError(f"--count must be 1..10000, got {args.count}")
     calibrate = args.action == "calibrate"
     if calibrate and args.reversed is not None and args.zero is None and args.reference is None:
         raise UsageError("--reversed needs --zero or --reference")
-    tile = args.tile or args.root
 
     async def main(client: ArrayClient) -> int:
-        await _ensure_enumerated(client, args.enumerate)
-        return await ACTIONS[args.action](client, tile, args)
+        await _ensure_enumerated(client, args.enumerate, args.root)
+        tile = args.tile or client.root
+        if tile != client.root:
+            await _check_tile(client, tile)
+        work = ACTIONS[args.action](client, tile, args)
+        if args.action in MOVES:
+            return await _held_if_interrupted(client, tile, work)
+        return await work
 
     return run_client(args, "tile", main)
 
 
-async def _ensure_enumerated(client: ArrayClient, mode: str) -> None:
-    from firmware_proto.addresses import LOCAL
-    from firmware_proto.messages import GetState, StateReport
-
+async def _ensure_enumerated(client: ArrayClient, mode: str, root: TileIndex | None) -> None:
+    """Enumerate unless the array already is (``auto``) under the ``--root`` asked for."""
     if mode == "never":
+        client.session.root = client.address(client.root)
         return
-    if mode == "auto":
-        state = await client.session.call(GetState(), dst=LOCAL, expect=StateReport)
-        if not state.faults & Fault.NOT_ENUMERATED:
-            client.session.root = client.address(client.root)
-            return
+    if mode == "auto" and await client.attach() and root in (None, client.root):
+        return
+    if root is not None:
+        client.root = root
     await client.enumerate(settle_s=0.3)
+
+
+async def _check_tile(client: ArrayClient, tile: TileIndex) -> None:
+    """Say so when ``tile`` is not in the array (one GetNeighbours walk, no enumeration)."""
+    topo = await client.survey()
+    if tile in topo.tiles:
+        return
+    rows = max(r for r, _ in topo.tiles) + 1
+    cols = max(c for _, c in topo.tiles) + 1
+    if tile[0] >= rows or tile[1] >= cols:
+        raise UsageError(
+            f"--tile {tile[0]},{tile[1]}: there is no tile {tile} in this {rows}x{cols} "
+            f"array (rows 0..{rows - 1}, cols 0..{cols - 1}; {len(topo.tiles)} tiles answer)"
+        )
+    raise SessionError(
+        f"tile {tile} does not answer: its neighbours have no working link to it "
+        "(see tilenet discover)"
+    )
+
+
+async def _held_if_interrupted(client: ArrayClient, tile: TileIndex, work: Awaitable[int]) -> int:
+    """Run ``work`` (a motion action); if it is cancelled, Hold ``tile`` and say so."""
+    try:
+        return await work
+    except asyncio.CancelledError:
+        try:
+            async with asyncio.timeout(HOLD_ON_INTERRUPT_S):
+                await client.hold(tile)
+        except (SessionError, TimeoutError) as exc:
+            note_on_interrupt(f"tile {tile} did not acknowledge Hold ({exc})")
+        else:
+            note_on_interrupt(f"tile {tile} left in safe hold")
+        raise
 
 
 async def _ping(client: ArrayClient, tile: TileIndex, args: argparse.Namespace) -> int:

@@ -3,7 +3,8 @@
 Writes three PNG figures into ``--out`` (single-tile workspace from above, full
 vs radially symmetric; α_max and β_max/√2 against D; largest φ and γ against L
 for several r with the prototype's L marked) and a ``summary.json``; with
-``--json`` the same numbers go to stdout.
+``--json`` the same numbers go to stdout. The two sweeps show their progress
+(:mod:`apps.progress`).
 """
 
 from __future__ import annotations
@@ -11,15 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from apps.cli import UsageError, add_command
+from apps.exit_codes import epilog
+from apps.progress import progress_task
+from apps.values import input_file, make_output_dir, number
 from tilenet.frames import delta_array_to_tile
 from tilenet.geometry import ArrayGeometry, ConfigError, load_array_geometry
 from tilenet.kinematics import (
@@ -43,7 +44,9 @@ from tilenet.workspace import (
     taut_optimum,
 )
 
-Progress = Callable[[float], None]
+#: Largest pitch and material length the analysis takes, mm (10 m: far beyond any
+#: array; above it the sweeps' grids lose meaning and, near 1e308, overflow).
+MAX_LENGTH_MM = 10_000.0
 ROLE_TILES: dict[Role, tuple[int, int]] = {
     Role.NW: (0, 0),
     Role.NE: (0, 1),
@@ -53,19 +56,41 @@ ROLE_TILES: dict[Role, tuple[int, int]] = {
 TAUT_RADII = (30.0, 50.0, 70.0, 90.0, 110.0)
 
 
+DESCRIPTION = """\
+The paper's workspace analysis for one tile geometry: three PNG figures in
+--out (the single-tile workspace from above, full against radially symmetric;
+α_max and β_max/√2 against the pitch D; the largest φ and γ against the
+material length L for several r, the prototype's L marked) and summary.json;
+--json prints the numbers on stdout. The sweeps show their progress on stderr.
+
+Examples:
+  tilenet workspace --out out/workspace
+  tilenet workspace --spacing 300 --length 180 --grid coarse --json
+"""
+
+
 def register(subparsers: Any) -> None:
     p = add_command(
         subparsers,
         "workspace",
         help="workspace figures and numbers (α_max, β_max, L_min, pulling taut, pose table)",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(ok="figures and summary.json written", uses=(0, 130)),
     )
     p.add_argument("--out", type=Path, default=Path("out/workspace"), help="output folder")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
     p.add_argument("--plate-model", choices=("mirror", "paper"), help="plate orientation model")
-    p.add_argument("--spacing", type=float, help="D: tile pitch, mm (default 261)")
-    p.add_argument("--length", type=float, help="L: material length, mm (default 150)")
-    p.add_argument("--config", type=Path, help="array geometry TOML file")
+    p.add_argument(
+        "--spacing",
+        type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        help="D: tile pitch, mm, more than the end-effector width (default 261)",
+    )
+    p.add_argument(
+        "--length",
+        type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        help="L: material length, mm (default 150)",
+    )
+    p.add_argument("--config", type=input_file, help="array geometry TOML file")
     p.add_argument(
         "--grid",
         choices=("coarse", "normal", "fine"),
@@ -98,24 +123,9 @@ def _geometry(args: argparse.Namespace) -> ArrayGeometry:
             )
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
+    if array.spacing > MAX_LENGTH_MM or array.material_length > MAX_LENGTH_MM:
+        raise UsageError(f"D and L must be at most {MAX_LENGTH_MM:g} mm")
     return array
-
-
-@contextmanager
-def _progress(enabled: bool) -> Iterator[Callable[[str], Progress]]:
-    """Yields ``task(name) -> update(fraction)``; draws bars only on a terminal."""
-    if not enabled:
-        yield lambda _name: lambda _frac: None
-        return
-    from rich.progress import Progress as RichProgress
-
-    with RichProgress(transient=True) as bar:
-
-        def task(name: str) -> Progress:
-            tid = bar.add_task(name, total=1.0)
-            return lambda frac: bar.update(tid, completed=frac)
-
-        yield task
 
 
 def _deg(x: float) -> float | None:
@@ -253,29 +263,27 @@ def run(args: argparse.Namespace) -> int:
     array = _geometry(args)
     tile = array.tile
     grid = _GRIDS[args.grid]
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {args.out}: cannot create folder ({exc.strerror})") from None
-
-    with _progress(sys.stdout.isatty() and not args.json) as task:
+    make_output_dir(args.out, "--out")
+    show = not args.json
+    with progress_task("single-tile workspace", 1.0, enabled=show) as task:
         sweep = sweep_workspace(
             tile,
             n_delta=2 * grid["sweep"],
             n_phi=grid["sweep"],
             n_r=grid["sweep"],
-            progress=task("single-tile workspace"),
+            progress=task.update,
         )
-        poses = radially_symmetric_poses(tile, grid["n_r"], grid["n_phi"], grid["n_delta"])
-        low = tile.effector_width + 5.0
-        spacings = np.unique(
-            np.append(np.linspace(low, max(400.0, array.spacing), grid["spacings"]), array.spacing)
-        )
-        shared = alpha_beta_max(spacings, poses, tile, progress=task("α_max, β_max against D"))
-        lengths = np.linspace(100.0, 260.0, 161)
-        curves = pulling_taut(array.spacing, lengths, TAUT_RADII, tile)
-        optimum = taut_optimum(array.spacing, array.material_length, tile)
-        entries, material = _table(array)
+    poses = radially_symmetric_poses(tile, grid["n_r"], grid["n_phi"], grid["n_delta"])
+    low = tile.effector_width + 5.0
+    spacings = np.unique(
+        np.append(np.linspace(low, max(400.0, array.spacing), grid["spacings"]), array.spacing)
+    )
+    with progress_task("α_max, β_max against D", 1.0, enabled=show) as task:
+        shared = alpha_beta_max(spacings, poses, tile, progress=task.update)
+    lengths = np.linspace(100.0, 260.0, 161)
+    curves = pulling_taut(array.spacing, lengths, TAUT_RADII, tile)
+    optimum = taut_optimum(array.spacing, array.material_length, tile)
+    entries, material = _table(array)
 
     at = int(np.flatnonzero(shared.spacing == array.spacing)[0])
     figures = _figures(

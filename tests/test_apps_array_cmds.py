@@ -67,9 +67,10 @@ def test_discover_prints_the_grid(capsys: pytest.CaptureFixture[str]) -> None:
     assert any(line.startswith("firmware: 'tilenet-agent") and "x6" in line for line in lines)
 
 
-def test_discover_exits_4_when_tiles_are_missing(capsys: pytest.CaptureFixture[str]) -> None:
+def test_discover_exits_1_when_tiles_are_missing(capsys: pytest.CaptureFixture[str]) -> None:
+    # Exit codes (apps.exit_codes): 1, "the work ran and the answer is no" (was 4).
     code, out, _ = _run(["discover", "--port", "sim://2x2", "--array", "2x3", "--json"], capsys)
-    assert code == 4
+    assert code == 1
     doc = json.loads(out)
     assert doc["missing"] == [[0, 2], [1, 2]]
     assert doc["complete"] is False
@@ -130,9 +131,10 @@ def test_tile_pose_waits_until_reached(capsys: pytest.CaptureFixture[str]) -> No
     assert values[2] == pytest.approx(100.0, abs=0.2)  # mm
 
 
-def test_tile_unreachable_pose_is_refused_with_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
+def test_tile_unreachable_pose_is_refused_with_exit_4(capsys: pytest.CaptureFixture[str]) -> None:
+    # Exit codes (apps.exit_codes): 4, refused (was 3, now "cannot reach").
     code, out, err = _run(["tile", "--port", "sim://1x1", "pose", "0", "1.5", "100"], capsys)
-    assert code == 3
+    assert code == 4
     assert out == ""
     assert err.startswith("tilenet tile: error: refused: UNREACHABLE_POSE (detail ")
     assert len(err.strip().splitlines()) == 1
@@ -204,9 +206,9 @@ def test_calibrate_reference_makes_the_legs_read_the_reference() -> None:
         (["tile", "--port", "sim://2x2", "--tile", "1", "ping"], "expected ROW,COL"),
         (["tile", "--port", "sim://2x2"], "required: ACTION"),
         (["tile", "ping"], "--port"),
-        (["tile", "--port", "sim://2x2", "ping", "--count", "0"], "--count must be 1..10000"),
+        (["tile", "--port", "sim://2x2", "ping", "--count", "0"], "--count: must be a whole"),
         (["tile", "--port", "sim://2x2", "calibrate", "--zero", "1,2"], "three encoder counts"),
-        (["tile", "--port", "sim://2x2", "--timeout", "0", "state"], "--timeout must be > 0"),
+        (["tile", "--port", "sim://2x2", "--timeout", "0", "state"], "--timeout: must be a time"),
         (["discover", "--port", "sim://2x2", "--array", "0x3"], "array size must be"),
         (["sim", "serve", "--array", "2x"], "expected ROWSxCOLS"),
         (["sim", "serve", "--array", "2x2", "--missing", "5,5"], "outside the 2x2 array"),
@@ -224,13 +226,14 @@ def test_bad_options_give_one_line_and_exit_2(
 
 
 @pytest.mark.parametrize("cmd", [["discover"], ["tile", "--tile", "0,0", "ping"]])
-def test_a_missing_port_is_one_clear_line_and_exit_1(
+def test_a_missing_port_is_one_clear_line_and_exit_3(
     cmd: list[str], capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # Exit codes (apps.exit_codes): 3, cannot reach (was 1).
     port = "/dev/ttyTILENET_NOPE"
     argv = [cmd[0], "--port", port, *cmd[1:]]
     code, out, err = _run(argv, capsys)
-    assert code == 1
+    assert code == 3
     assert out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1

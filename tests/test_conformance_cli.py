@@ -94,11 +94,14 @@ def test_list_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
         assert message in capsys.readouterr().err
 
 
-def test_unopenable_port_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["conformance", "--port", "/dev/tilenet-missing", "-k", "messages.ping"]) == 1
-    out = capsys.readouterr().out
-    assert out.count("ERROR") >= 1
-    assert "cannot open /dev/tilenet-missing" in out
+def test_unopenable_port_is_one_line_and_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
+    # Issue 12: one line saying the port cannot be opened, with the link error's exit
+    # code (3, apps.exit_codes), not one ERROR line per case repeating it.
+    assert main(["conformance", "--port", "/dev/tilenet-missing"]) == 3
+    out, err = capsys.readouterr()
+    assert "ERROR" not in out
+    assert err.count("\n") == 1
+    assert err.startswith("tilenet conformance: error: cannot open /dev/tilenet-missing")
 
 
 def test_runner_works_without_pytest() -> None:

@@ -167,7 +167,7 @@ def test_full_run_over_sim_with_a_replayed_track(
     [
         (["--target=500,0", "--start=0,0", "--dry-run"], "target (500.0, 0.0) mm is off the array"),
         (["--target=0,0"], "--tracker is required"),
-        (["--target=0", "--start=0,0", "--dry-run"], "--target must be two numbers"),
+        (["--target=0", "--start=0,0", "--dry-run"], "--target: expected X,Y in mm"),
         (["--target=0,0", "--tracker", "ftp://x"], "scheme"),
         (["--target=0,0", "--start=0,0", "--dry-run", "--array", "nope.toml"], "--array must be"),
     ],

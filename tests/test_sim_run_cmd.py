@@ -60,7 +60,7 @@ def test_point_to_point_run_writes_outcome_record_and_figure(
         ([], "give a --target"),
         (["--target", "500,0"], "x in [-205.5, 205.5]"),
         (["--target", "abc"], "expected X,Y"),
-        (["--target", "0,130.5", "--timeout", "0"], "--timeout must be > 0"),
+        (["--target", "0,130.5", "--timeout", "0"], "--timeout: must be a time in (0,"),
         (["--target", "0,130.5", "--object", "brick"], "invalid choice"),
         (["--target", "0,130.5", "--pose-rate", "5000"], "at most one update per physics step"),
         (["--cycle", "material", "--array", "1x3"], "at least a 2×2"),

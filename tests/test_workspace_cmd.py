@@ -70,8 +70,9 @@ def test_json_goes_to_stdout(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     ("argv", "message"),
     [
         (["--spacing", "100"], "spacing must exceed the end-effector width"),
-        (["--spacing", "abc"], "argument --spacing: invalid float value"),
-        (["--length", "-3"], "material_length: Input should be greater than 0"),
+        (["--spacing", "abc"], "argument --spacing: must be a length in (0, 10000] mm, got 'abc'"),
+        (["--spacing", "1e308"], "argument --spacing: must be a length in (0, 10000] mm"),
+        (["--length", "-3"], "argument --length: must be a length in (0, 10000] mm, got '-3'"),
         (["--plate-model", "tilted"], "argument --plate-model: invalid choice"),
         (["--config", "/nonexistent/array.toml"], "file not found"),
     ],

@@ -287,8 +287,10 @@ async def dry_run(
     *,
     start: tuple[float, float] | None = None,
     tracker: ObjectTracker | None = None,
+    enumerate_array: bool = True,
 ) -> DryRunReport:
-    """Enumerate and discover the array, then validate the plan; moves nothing.
+    """Enumerate (unless ``enumerate_array`` is False: a caller that has just done
+    so) and discover the array, then validate the plan; moves nothing.
 
     The strain margin planned with is the root tile's; every tile that answered
     is asked for its own (one cycle), and one that enforces another margin is a
@@ -297,7 +299,8 @@ async def dry_run(
     tile does not answer, TimeoutError if the tracker stays silent.
     """
     rt = controller.config.runtime
-    await client.enumerate(settle_s=rt.enumerate_settle_s)
+    if enumerate_array:
+        await client.enumerate(settle_s=rt.enumerate_settle_s)
     topo = await client.discover()
     expected = controller.shape
     problems = _topology_problems(topo, expected)

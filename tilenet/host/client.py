@@ -49,7 +49,7 @@ from firmware_proto.addresses import (
     tile_address,
     tile_coord,
 )
-from firmware_proto.enums import ConfigKey
+from firmware_proto.enums import ConfigKey, Fault
 from firmware_proto.link import Link, open_link
 from firmware_proto.session import (
     HostSession,
@@ -58,13 +58,14 @@ from firmware_proto.session import (
     RetryPolicy,
     SessionError,
     UnexpectedReply,
+    expect_body,
 )
 from tilenet.aliases import Pose, TileIndex
 from tilenet.host import requests as rq
 from tilenet.host.requests import Outcome, TileRequest, Timeout, reply_or_raise
 from tilenet.host.topology import ArrayTopology, build_topology
 
-__all__ = ["DEFAULT_RETRY", "ArrayClient"]
+__all__ = ["DEFAULT_RETRY", "SCRATCH_SETTLE_S", "ArrayClient", "scratch_root"]
 
 B = TypeVar("B", bound=m.Body)
 
@@ -72,13 +73,27 @@ B = TypeVar("B", bound=m.Body)
 #: stack and a loaded machine are slower than the wire figures.
 DEFAULT_RETRY = RetryPolicy(min_timeout_s=0.05)
 
+#: Offset of the scratch root (rows and columns) — more than any array (64 × 64) spans,
+#: so no tile's scratch coordinate is its real one, and within the address space.
+SCRATCH_OFFSET = 64
+#: Loop seconds at least between the scratch Enumerate and the real one: the scratch
+#: Assign wave must have reached every tile, or its late Assigns would win again.
+SCRATCH_SETTLE_S = 0.2
+
+
+def scratch_root(root: TileIndex) -> TileIndex:
+    """A root coordinate other than ``root`` under which every tile of an array up to
+    64 × 64 still gets a valid coordinate (0..MAX_COORD)."""
+    return (root[0] + SCRATCH_OFFSET, root[1] + SCRATCH_OFFSET)
+
 
 class ArrayClient:
     """Commands to a tile array by coordinate, through one :class:`HostSession`.
 
     ``root`` is the (row, col) the USB tile is given at enumeration, ``root_yaw``
     its mounting yaw (quarter turns) and ``grid`` the (rows, cols) expected (None:
-    unknown, inferred from what answers). The client does not own the session.
+    unknown, inferred from what answers) — discovery is judged against it, it is
+    never sent to the tiles (:meth:`enumerate`). The client does not own the session.
     """
 
     def __init__(
@@ -227,15 +242,66 @@ class ArrayClient:
     # ------------------------------------------------------------------ enumeration
 
     async def enumerate(self, *, settle_s: float = 0.2) -> m.Ack:
-        """Make the USB tile the root at :attr:`root`; wait ``settle_s`` s for Assign to spread."""
-        rows, cols = self.grid or (0, 0)
-        ack = await self.session.command(
-            m.Enumerate(self.root[0], self.root[1], self.root_yaw, rows, cols), dst=LOCAL
-        )
-        self.session.root = tile_address(*self.root)
+        """Make the USB tile the root at :attr:`root`; wait ``settle_s`` s for Assign to spread.
+
+        The grid size sent in Enumerate is always 0 × 0 (unknown): a tile keeps the
+        size it was first told by a root until a *different* root enumerates it
+        (protocol §7.4.4), so a size the host had not verified (a mistyped
+        ``--array``) would stay in the tiles and make them drop frames to the rest
+        of the array. The size is learnt by :meth:`discover` instead. For the same
+        reason an array that is already enumerated is first enumerated from a
+        scratch root (:func:`scratch_root`) and then from :attr:`root`: every tile
+        then drops whatever identity and size an earlier host left in it.
+        """
+        state = await self._usb_state()
+        assert isinstance(state.body, m.StateReport)
+        if not state.body.faults & Fault.NOT_ENUMERATED:
+            await self._enumerate_from(scratch_root(self.root))
+            await asyncio.sleep(max(settle_s, SCRATCH_SETTLE_S))
+        ack = await self._enumerate_from(self.root)
         if settle_s > 0:
             await asyncio.sleep(settle_s)
         return ack
+
+    async def _enumerate_from(self, root: TileIndex) -> m.Ack:
+        ack = await self.session.command(
+            m.Enumerate(root[0], root[1], self.root_yaw, 0, 0), dst=LOCAL
+        )
+        self.session.root = tile_address(*root)
+        return ack
+
+    async def _usb_state(self) -> m.Message:
+        """The USB tile's StateReport frame (its ``src`` is the tile's address)."""
+        request = self.session.make(m.GetState(), dst=LOCAL)
+        reply = await self.session.exchange(request)
+        expect_body(request, reply, m.StateReport)  # raises Nacked / UnexpectedReply
+        return reply
+
+    async def attach(self) -> bool:
+        """Use the array as it is already enumerated, without enumerating it again.
+
+        Asks the USB tile for its state: when it has a coordinate, that becomes
+        :attr:`root` (whatever the client was made with) and True is returned;
+        False when it is not enumerated (then call :meth:`enumerate`).
+        """
+        reply = await self._usb_state()
+        assert isinstance(reply.body, m.StateReport)
+        if reply.body.faults & Fault.NOT_ENUMERATED or not is_tile_address(reply.src):
+            return False
+        self.root = tile_coord(reply.src)
+        self.session.root = reply.src
+        return True
+
+    async def survey(self, *, concurrency: int = 16) -> ArrayTopology:
+        """One GetNeighbours walk from the root — no Enumerate, no Info — judged as a topology.
+
+        What a program that must not disturb a running array (re-enumeration
+        would) uses to learn which tiles there are and the grid they span
+        (``grid`` as given to the client, else the bounding box of what answered).
+        Raises :class:`SessionError` if the root does not answer.
+        """
+        reports, unreachable = await self._walk(concurrency)
+        return build_topology(self.root, reports, grid=self.grid, unreachable=unreachable)
 
     async def discover(
         self, *, settle_s: float = 0.2, attempts: int = 10, concurrency: int = 16
