@@ -46,6 +46,7 @@ __all__ = [
     "grid_size",
     "open_client",
     "refusal_line",
+    "retry_for",
     "run_client",
     "yaw_item",
 ]
@@ -231,15 +232,20 @@ def _sim_grid(url: str) -> tuple[int, int] | None:
     return spec.rows, spec.cols
 
 
+def retry_for(url: str, first_timeout_s: float | None = None) -> RetryPolicy:
+    """The retry policy for ``url``: ``first_timeout_s`` when given, else
+    :data:`REAL_PORT_REPLY_TIMEOUT` on a real port and the protocol's on ``sim://``."""
+    if first_timeout_s is None and scheme_of(url) != "sim":
+        first_timeout_s = REAL_PORT_REPLY_TIMEOUT
+    return RetryPolicy(first_timeout_s=first_timeout_s, min_timeout_s=0.05)
+
+
 @asynccontextmanager
 async def open_client(args: argparse.Namespace, url: str) -> AsyncIterator[ArrayClient]:
     """An :class:`ArrayClient` on ``url`` with the root and grid options of ``args``."""
     sim = scheme_of(url) == "sim"
     grid = args.array or (_sim_grid(url) if sim else None)
-    first = args.reply_timeout
-    if first is None and not sim:
-        first = REAL_PORT_REPLY_TIMEOUT
-    retry = RetryPolicy(first_timeout_s=first, min_timeout_s=0.05)
+    retry = retry_for(url, args.reply_timeout)
     root = args.root if args.root is not None else (0, 0)
     async with ArrayClient.open(
         url, root=root, root_yaw=args.root_yaw, grid=grid, retry=retry

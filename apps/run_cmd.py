@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from apps.array_args import check_shape, coord, grid_size, refusal_line
+from apps.array_args import check_shape, coord, grid_size, refusal_line, retry_for
 from apps.cli import UsageError, add_command
 from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_REFUSED, EXIT_UNREACHABLE, epilog
 from apps.logs import configure_logging
@@ -35,7 +35,7 @@ from tilenet.control import Controller, ControllerConfig, TargetError, load_cont
 from tilenet.coordinator import Coordinator, DryRunReport, RunOutcome, dry_run, open_recorder
 from tilenet.coordinator.events import Event, EventKind, EventSink
 from tilenet.geometry import ArrayGeometry, ConfigError, load_array_geometry
-from tilenet.host import DEFAULT_RETRY, ArrayClient
+from tilenet.host import ArrayClient
 from tilenet.regions import RegionPartition
 from tilenet.tracking import ObjectTracker, TrackingError, load_transform, tracker_from_url
 
@@ -258,7 +258,7 @@ async def _main(args: argparse.Namespace, plan: _Plan) -> int:
         # HostSession starts its seqs at random: the tiles' duplicate filter remembers
         # (HOST, seq) pairs for 2 s, and another program (tilenet discover) may have
         # used the low ones just before.
-        async with HostSession(link, retry=DEFAULT_RETRY) as session:
+        async with HostSession(link, retry=retry_for(args.port)) as session:
             client = ArrayClient(
                 session, root=args.root or (0, 0), root_yaw=args.root_yaw, grid=plan.expected
             )

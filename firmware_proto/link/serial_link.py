@@ -324,5 +324,25 @@ async def open_serial_link(
         raise _unavailable(url, exc) from exc
     except ValueError as exc:
         raise BadLinkURL(url, str(exc), expected=_SERIAL_FORM) from exc
+    _unregister_writer_when_drained(transport)
     link._transport = cast(asyncio.Transport, transport)
     return link
+
+
+def _unregister_writer_when_drained(transport: Any) -> None:
+    """Work around serial_asyncio_fast 0.16: after a write the kernel took only in part,
+    its ``_write_ready`` drains the rest but leaves the writer registered, so the loop
+    calls it again on every iteration with an empty buffer — an AssertionError traceback
+    each time and a busy loop (home-assistant-libs/pyserial-asyncio-fast PR #36, open).
+    Seen on a pty whose reader (a loaded ``tilenet sim serve``) falls behind."""
+    write_ready = getattr(type(transport), "_write_ready", None)
+    if BACKEND != "serial_asyncio_fast" or write_ready is None:
+        return
+
+    def guarded() -> None:
+        if transport._write_buffer:
+            write_ready(transport)
+        else:
+            transport._remove_writer()
+
+    transport._write_ready = guarded
