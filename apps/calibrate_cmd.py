@@ -77,10 +77,18 @@ def register(subparsers: Any) -> None:
         ),
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--tracker", help="natnet://HOST[:PORT] (the marker's rigid body is tracked)")
-    src.add_argument("--points", type=input_file, help="TOML file of measured marker positions")
+    src.add_argument(
+        "--tracker", metavar="URL", help="natnet://HOST[:PORT]: the marker's rigid body is tracked"
+    )
+    src.add_argument(
+        "--points", type=input_file, metavar="FILE", help="TOML file of measured marker positions"
+    )
     p.add_argument(
-        "--object-id", type=integer(0, 2**31 - 1), default=1, help="the marker's rigid-body id"
+        "--object-id",
+        type=integer(0, 2**31 - 1),
+        default=1,
+        metavar="N",
+        help="the marker's rigid-body id (1)",
     )
     p.add_argument(
         "--array", default="2x2", metavar="RxC|FILE", help="array size or geometry TOML (2x2)"
@@ -104,6 +112,7 @@ def register(subparsers: Any) -> None:
         "--samples",
         type=integer(1, 100_000),
         default=120,
+        metavar="N",
         help="tracker samples averaged per tile (120, 1 s of Motive)",
     )
     p.add_argument("--mode", choices=("2d", "3d"), default="2d", help="rotation about z only (2d)")
@@ -122,7 +131,11 @@ def register(subparsers: Any) -> None:
         help="give up waiting for the tracker after S seconds per tile (10)",
     )
     p.add_argument(
-        "--out", type=output_file, default=Path("calibration.json"), help="where to write it"
+        "--out",
+        type=output_file,
+        default=Path("calibration.json"),
+        metavar="FILE",
+        help="where to write it (calibration.json)",
     )
     p.set_defaults(func=run)
 

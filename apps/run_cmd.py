@@ -80,10 +80,16 @@ def register(subparsers: Any) -> None:
             failed="not reached (dry run: problems found, listed)",
         ),
     )
-    p.add_argument("--port", required=True, help="array link: /dev/ttyACM0, a pty, sim://2x2")
-    p.add_argument("--tracker", help="natnet://HOST[:PORT] or replay:FILE")
     p.add_argument(
-        "--object-id", type=integer(0, 2**31 - 1), default=1, help="rigid-body id of the object"
+        "--port", required=True, metavar="URL", help="array link: /dev/ttyACM0, a pty, sim://2x2"
+    )
+    p.add_argument("--tracker", metavar="URL", help="natnet://HOST[:PORT] or replay:FILE")
+    p.add_argument(
+        "--object-id",
+        type=integer(0, 2**31 - 1),
+        default=1,
+        metavar="N",
+        help="rigid-body id of the object (1)",
     )
     p.add_argument(
         "--target", required=True, type=point, metavar="X,Y", help="target, mm, array frame"
@@ -98,25 +104,32 @@ def register(subparsers: Any) -> None:
         help="the size you expect (checked against what answers), or an array geometry TOML",
     )
     p.add_argument(
-        "--root", type=coord, default=None, help="ROW,COL of the tile on the USB cable (0,0)"
+        "--root", type=coord, default=None, metavar="R,C", help="the tile on the USB cable (0,0)"
     )
     p.add_argument(
         "--root-yaw", type=int, default=0, choices=range(4), help="its quarter turns, 0..3"
     )
-    p.add_argument("--config", type=input_file, help="controller configuration TOML file")
+    p.add_argument(
+        "--config", type=input_file, metavar="FILE", help="controller configuration TOML file"
+    )
     p.add_argument(
         "--calibration",
         type=input_file,
+        metavar="FILE",
         help="mocap → array transform, the JSON written by tilenet calibrate",
     )
     p.add_argument(
         "--max-time",
         type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
         default=None,
+        metavar="S",
         help="give up after S seconds",
     )
     p.add_argument(
-        "--record", type=output_file, help="record the run: JSON lines, or MCAP for *.mcap"
+        "--record",
+        type=output_file,
+        metavar="FILE",
+        help="record the run: JSON lines, or MCAP for *.mcap",
     )
     p.add_argument("--dry-run", action="store_true", help="plan and validate; move nothing")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
@@ -215,6 +228,8 @@ def run(args: argparse.Namespace) -> int:
 def _failure(args: argparse.Namespace, plan: _Plan, exc: Exception) -> int:
     """One line for the failures reaching the array or the tracker; anything else re-raised."""
     leaves = _leaves(exc)
+    if any(isinstance(e, BrokenPipeError) for e in leaves):
+        raise exc  # stdout closed (piped into head): apps.cli.main exits quietly
     nacked = next((e for e in leaves if isinstance(e, Nacked)), None)
     if nacked is not None:
         return _error(refusal_line(nacked, args.port), EXIT_REFUSED)

@@ -81,13 +81,18 @@ def register(sim_sub: Any) -> None:
         "--cycles", type=integer(1, 1000), default=3, metavar="N", help="laps of --cycle (3)"
     )
     p.add_argument(
-        "--seed", type=integer(0, 2**32 - 1), default=0, help="seed for bus, tracker, physics (0)"
+        "--seed",
+        type=integer(0, 2**32 - 1),
+        default=0,
+        metavar="N",
+        help="seed for bus, tracker, physics (0)",
     )
     p.add_argument(
         "--physics",
-        choices=("25d", "mujoco"),
+        choices=("25d", "sheet", "mujoco"),
         default="25d",
-        help="physics backend: 25d (numpy, default) or mujoco (the [mujoco] extra)",
+        help="physics backend: 25d (numpy, default), sheet (the deformable sheet; fast with "
+        "the [fast] extra) or mujoco (the [mujoco] extra)",
     )
     p.add_argument(
         "--phi-meaning",
@@ -95,7 +100,9 @@ def register(sim_sub: Any) -> None:
         default=None,
         help="how the pose table's φ is read (default: the table's own, or the config's)",
     )
-    p.add_argument("--config", type=input_file, default=None, help="controller configuration TOML")
+    p.add_argument(
+        "--config", type=input_file, default=None, metavar="FILE", help="controller TOML"
+    )
     p.add_argument(
         "--realtime", action="store_true", help="run on the wall clock (default virtual time)"
     )
@@ -127,7 +134,9 @@ def register(sim_sub: Any) -> None:
         metavar="HZ",
         help="how often the physics reads the motors' poses (100 Hz)",
     )
-    p.add_argument("--out", type=Path, default=Path("out/sim"), help="output folder (out/sim)")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/sim"), metavar="DIR", help="output folder (out/sim)"
+    )
     p.add_argument("--no-figure", action="store_true", help="do not write trajectory.png")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument("--log", action="store_true", help="coordinator logs (warnings) to stderr")

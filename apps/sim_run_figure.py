@@ -4,7 +4,8 @@ Plan view of the array (x east, y north, mm, array frame): the outline, every
 region shaded by kind (tile end-effectors darker, inter-tile strips lighter,
 centre squares lightest), then one or more object trajectories, each with its
 start (circle) and its targets (crosses, numbered when there are several, as
-the paper marks intermediate targets of a cycle).
+the paper marks intermediate targets of a cycle). A legend below the plot says
+what the shading and the markers mean.
 
 Needs matplotlib (the ``[plot]`` extra); :class:`FigureUnavailable` says so
 when it is missing.
@@ -15,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +26,60 @@ from tilenet.regions import RegionKind, RegionPartition
 __all__ = ["FigureUnavailable", "Track", "plot_trajectories"]
 
 _FILL = {RegionKind.TILE: "#c9c9c9", RegionKind.INTER_TILE: "#e6e6e6", RegionKind.CENTRE: "#f3f3f3"}
+_REGION_LABEL = {
+    RegionKind.TILE: "tile (end-effector)",
+    RegionKind.INTER_TILE: "inter-tile strip",
+    RegionKind.CENTRE: "centre square",
+}
+
+
+def _legend(ax: Any, plt: Any, *, has_path: bool, failed: bool) -> None:
+    """What the markers and the shading mean, below the plot (it never hides the path)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = [
+        Patch(facecolor=_FILL[kind], edgecolor="#9a9a9a", linewidth=0.5, label=_REGION_LABEL[kind])
+        for kind in (RegionKind.TILE, RegionKind.INTER_TILE, RegionKind.CENTRE)
+    ]
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="o",
+            color="tab:blue",
+            markeredgecolor="black",
+            linestyle="",
+            markersize=5,
+            label="start",
+        )
+    )
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="x",
+            color="tab:red",
+            markeredgewidth=2,
+            linestyle="",
+            markersize=8,
+            label="target",
+        )
+    )
+    if has_path:
+        handles.append(Line2D([], [], color="tab:blue", linewidth=1.2, label="object path"))
+    if failed:
+        handles.append(
+            Line2D([], [], color="tab:blue", linewidth=1.2, linestyle="--", label="not reached")
+        )
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=3,
+        fontsize=7,
+        frameon=False,
+    )
 
 
 class FigureUnavailable(RuntimeError):
@@ -63,7 +119,7 @@ def plot_trajectories(
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     x0, x1, y0, y1 = partition.outline
-    fig, ax = plt.subplots(figsize=(5.2, 5.2 * (y1 - y0) / (x1 - x0) + 0.4), dpi=150)
+    fig, ax = plt.subplots(figsize=(5.2, 5.2 * (y1 - y0) / (x1 - x0) + 1.2), dpi=150)
     for rid in partition:
         reg = partition.region(rid)
         bx0, bx1, by0, by1 = reg.bounds
@@ -107,6 +163,9 @@ def plot_trajectories(
             ax.plot(*tgt, "x", color="tab:red", markersize=9, markeredgewidth=2, zorder=5)
             if numbered:
                 ax.annotate(str(i + 1), tgt, textcoords="offset points", xytext=(6, 6), fontsize=8)
+    _legend(
+        ax, plt, has_path=any(len(t.xy) for t in tracks), failed=any(not t.reached for t in tracks)
+    )
     pad = 15.0
     ax.set_xlim(x0 - pad, x1 + pad)
     ax.set_ylim(y0 - pad, y1 + pad)

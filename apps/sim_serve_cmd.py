@@ -78,11 +78,14 @@ def register_serve(sim_sub: Any) -> None:
         full_name="sim serve",
     )
     add_array_option(s, default=(4, 4))
-    s.add_argument("--seed", type=integer(0, 2**32 - 1), default=0, help="fault seed (default 0)")
+    s.add_argument(
+        "--seed", type=integer(0, 2**32 - 1), default=0, metavar="N", help="fault seed (0)"
+    )
     s.add_argument(
         "--baud",
         type=number(0.0, 1e8, lo_open=True, unit="bit/s", what="a rate"),
         default=1e6,
+        metavar="BIT/S",
         help="tile-to-tile UART bit/s (default 1e6)",
     )
     s.add_argument(
@@ -131,7 +134,11 @@ def register_serve(sim_sub: Any) -> None:
         help="where, mm array frame (default: tile (0,0)'s centre)",
     )
     g.add_argument(
-        "--object-id", type=integer(1, 2**31 - 1), default=1, help="its rigid-body id (1)"
+        "--object-id",
+        type=integer(1, 2**31 - 1),
+        default=1,
+        metavar="N",
+        help="its rigid-body id (1)",
     )
     g.add_argument(
         "--physics",

@@ -77,20 +77,24 @@ def register(subparsers: Any) -> None:
         description=DESCRIPTION,
         epilog=epilog(ok="figures and summary.json written", uses=(0, 130)),
     )
-    p.add_argument("--out", type=Path, default=Path("out/workspace"), help="output folder")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/workspace"), metavar="DIR", help="output folder"
+    )
     p.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
     p.add_argument("--plate-model", choices=("mirror", "paper"), help="plate orientation model")
     p.add_argument(
         "--spacing",
         type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        metavar="MM",
         help="D: tile pitch, mm, more than the end-effector width (default 261)",
     )
     p.add_argument(
         "--length",
         type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        metavar="MM",
         help="L: material length, mm (default 150)",
     )
-    p.add_argument("--config", type=input_file, help="array geometry TOML file")
+    p.add_argument("--config", type=input_file, metavar="FILE", help="array geometry TOML file")
     p.add_argument(
         "--grid",
         choices=("coarse", "normal", "fine"),
