@@ -26,12 +26,12 @@ from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 
 from apps.cli import UsageError
-from apps.exit_codes import EXIT_REFUSED, EXIT_UNREACHABLE
+from apps.exit_codes import EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_USAGE
 from apps.runner import run_async
 from apps.values import number
 from firmware_proto.addresses import is_tile_address, tile_coord
 from firmware_proto.enums import NackCode
-from firmware_proto.link import LinkError, scheme_of, split_realtime
+from firmware_proto.link import BadLinkURL, LinkError, scheme_of, split_realtime
 from firmware_proto.session import Nacked, RetryPolicy, SessionError
 from tilenet.aliases import TileIndex
 from tilenet.host import ArrayClient, ArrayTopology
@@ -303,6 +303,8 @@ def run_client(
 
     try:
         return run_async(body, virtual=not realtime)
+    except BadLinkURL as exc:
+        return fail(name, f"--port {args.port}: {exc}", EXIT_USAGE)
     except LinkError as exc:
         return fail(name, f"cannot open {args.port}: {exc}", EXIT_UNREACHABLE)
     except Nacked as exc:

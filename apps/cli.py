@@ -90,7 +90,7 @@ def add_command(
         epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.set_defaults(command_name=full_name or name)
+    parser.set_defaults(command_name=full_name or name, command_parser=parser)
     return parser
 
 
@@ -119,7 +119,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # said by the subcommand that was given them, not by the top level
+        getattr(args, "command_parser", parser).error(
+            f"unrecognized arguments: {' '.join(extra)}"
+        )
     name = getattr(args, "command_name", args.command)
     try:
         return int(args.func(args))

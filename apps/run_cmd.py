@@ -24,11 +24,18 @@ from typing import Any
 
 from apps.array_args import check_shape, coord, grid_size, refusal_line, retry_for
 from apps.cli import UsageError, add_command
-from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_REFUSED, EXIT_UNREACHABLE, epilog
+from apps.exit_codes import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_REFUSED,
+    EXIT_UNREACHABLE,
+    EXIT_USAGE,
+    epilog,
+)
 from apps.logs import configure_logging
 from apps.runner import note_on_interrupt, run_async
 from apps.values import input_file, integer, number, output_file, point
-from firmware_proto.link import LinkError, open_link
+from firmware_proto.link import BadLinkURL, LinkError, open_link
 from firmware_proto.session import HostSession, Nacked, SessionError
 from tilenet.aliases import NEUTRAL_POSE
 from tilenet.control import Controller, ControllerConfig, TargetError, load_controller_config
@@ -236,6 +243,8 @@ def _failure(args: argparse.Namespace, plan: _Plan, exc: Exception) -> int:
     known = next((e for e in leaves if isinstance(e, _UNREACHABLE)), None)
     if known is None:
         raise exc
+    if isinstance(known, BadLinkURL):
+        return _error(f"--port {args.port}: {known}", EXIT_USAGE)
     if isinstance(known, LinkError):
         return _error(f"cannot open {args.port}: {known}", EXIT_UNREACHABLE)
     if isinstance(known, TimeoutError):
