@@ -188,4 +188,8 @@ def _silence_stdout() -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m apps.cli``: run the imported module's main, not this __main__ copy,
+    # so that the exception classes the subcommands raise are the ones caught here.
+    from apps.cli import main as _main
+
+    sys.exit(_main())

@@ -292,15 +292,18 @@ class ArrayClient:
         self.session.root = reply.src
         return True
 
-    async def survey(self, *, concurrency: int = 16) -> ArrayTopology:
-        """One GetNeighbours walk from the root — no Enumerate, no Info — judged as a topology.
+    async def survey(
+        self, *, settle_s: float = 0.2, attempts: int = 10, concurrency: int = 16
+    ) -> ArrayTopology:
+        """GetNeighbours walks from the root — no Enumerate, no Info — judged as a topology.
 
         What a program that must not disturb a running array (re-enumeration
         would) uses to learn which tiles there are and the grid they span
         (``grid`` as given to the client, else the bounding box of what answered).
-        Raises :class:`SessionError` if the root does not answer.
+        Walks as :meth:`discover` does, until two agree (on a settled array, the
+        first two). Raises :class:`SessionError` if the root does not answer.
         """
-        reports, unreachable = await self._walk(concurrency)
+        reports, unreachable = await self._settled_walk(settle_s, attempts, concurrency)
         return build_topology(self.root, reports, grid=self.grid, unreachable=unreachable)
 
     async def discover(
@@ -314,6 +317,23 @@ class ArrayClient:
         ``attempts`` walks. ``concurrency`` bounds requests in flight.
         Raises :class:`SessionError` if the root itself does not answer.
         """
+        reports, unreachable = await self._settled_walk(settle_s, attempts, concurrency)
+        infos = await self.cycle((rq.info(rc) for rc in reports), concurrency=concurrency)
+        topo = build_topology(
+            self.root,
+            reports,
+            {rc: v for rc, v in infos.items() if isinstance(v, m.Info)},
+            grid=self.grid,
+            unreachable=unreachable,
+        )
+        self.topology = topo
+        return topo
+
+    async def _settled_walk(
+        self, settle_s: float, attempts: int, concurrency: int
+    ) -> tuple[dict[TileIndex, m.NeighbourReport], tuple[int, ...]]:
+        """Walk until two walks agree and no up link's far end is still unknown (at most
+        ``attempts``, ``settle_s`` s apart)."""
         previous: dict[TileIndex, tuple[int, ...]] | None = None
         reports: dict[TileIndex, m.NeighbourReport] = {}
         unreachable: tuple[int, ...] = ()
@@ -325,16 +345,7 @@ class ArrayClient:
             if shape == previous and not _still_learning(reports):
                 break
             previous = shape
-        infos = await self.cycle((rq.info(rc) for rc in reports), concurrency=concurrency)
-        topo = build_topology(
-            self.root,
-            reports,
-            {rc: v for rc, v in infos.items() if isinstance(v, m.Info)},
-            grid=self.grid,
-            unreachable=unreachable,
-        )
-        self.topology = topo
-        return topo
+        return reports, unreachable
 
     async def _walk(
         self, concurrency: int
