@@ -5,8 +5,8 @@ by its heartbeat watchdog, and ``tilenet array --port P resume --all`` clears
 them all. The array is used as it is enumerated (:meth:`ArrayClient.attach`,
 then one GetNeighbours walk, :meth:`ArrayClient.survey`: a running array is
 never re-enumerated); one that is not enumerated yet is enumerated first.
-``estop`` and ``hold`` are broadcast first (every tile, even one the walk did
-not reach), then sent to each tile with an acknowledgement.
+``estop`` and ``hold`` to every tile are broadcast first (reaching even a tile
+the walk did not), then sent to each tile with an acknowledgement.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         tiles = await _chosen_tiles(client, args.tile)
         if args.action == "state":
             return await _states(client, tiles, as_json=args.json)
-        return await _command(client, args.action, tiles)
+        return await _command(client, args.action, tiles, every=not args.tile)
 
     return run_client(args, f"array {args.action}", main)
 
@@ -117,8 +117,9 @@ async def _chosen_tiles(client: ArrayClient, named: list[TileIndex]) -> list[Til
     return list(dict.fromkeys(named))
 
 
-async def _command(client: ArrayClient, action: str, tiles: list[TileIndex]) -> int:
-    if action in _BROADCAST_FIRST:
+async def _command(client: ArrayClient, action: str, tiles: list[TileIndex], *, every: bool) -> int:
+    """``action`` to each of ``tiles``; broadcast first (``hold``, ``estop``) when ``every``."""
+    if every and action in _BROADCAST_FIRST:
         await client.broadcast(_BROADCAST_FIRST[action]())
     outcomes = await client.cycle(_COMMANDS[action](t) for t in tiles)
     failed = {t: o for t, o in outcomes.items() if not isinstance(o, m.Ack)}

@@ -2,7 +2,8 @@
 
 A marker (or a small rigid body, ``--object-id``) is put in turn on the
 end-effector centre of known tiles at the neutral pose; the tracker's position
-of it is averaged at each (:func:`tilenet.tracking.calibration.average_position`)
+of it is averaged at each (the samples of the first :data:`STILL_AFTER_S` s after
+Enter are skipped: the marker may still be moving)
 — or read from a ``--points`` TOML file of positions measured before — and
 :func:`tilenet.tracking.calibration.calibrate` fits the rigid transform
 ``array_from_mocap``. The fit residual is printed; a fit whose RMS residual is
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from apps.array_args import coord, grid_size
 from apps.cli import UsageError, add_command
@@ -34,7 +36,10 @@ from apps.values import input_file, integer, number, output_file
 from tilenet.aliases import NEUTRAL_POSE, TileIndex
 from tilenet.geometry import ArrayGeometry, ConfigError, load_array_geometry, read_toml
 from tilenet.tracking import ObjectTracker, TrackingError, tracker_from_url
-from tilenet.tracking.calibration import CalibrationResult, average_position, calibrate
+from tilenet.tracking.calibration import CalibrationResult, calibrate
+
+#: Seconds after Enter before samples count: the hand that placed the marker is away.
+STILL_AFTER_S = 0.25
 
 DESCRIPTION = """\
 Register the motion-capture frame to the array frame: put a marker on the
@@ -235,6 +240,7 @@ async def _measure(
     tracker: ObjectTracker, tiles: list[TileIndex], args: argparse.Namespace
 ) -> dict[TileIndex, tuple[float, float, float]]:
     """Ask for the marker on each tile in turn; average its tracked position there."""
+    loop = asyncio.get_running_loop()
     lines = _StdinLines()
     out: dict[TileIndex, tuple[float, float, float]] = {}
     async with tracker:
@@ -247,7 +253,7 @@ async def _measure(
             if not await lines.next_line():
                 raise UsageError("stdin closed before every tile was measured")
             async with asyncio.timeout(args.timeout):
-                p = await average_position(tracker, args.samples)
+                p = await _average_after(tracker, args.samples, loop.time() + STILL_AFTER_S)
             out[tile] = (float(p[0]), float(p[1]), float(p[2]))
             print(
                 f"tile {tile}: marker at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm (mocap frame)",
@@ -255,6 +261,18 @@ async def _measure(
                 flush=True,
             )
     return out
+
+
+async def _average_after(tracker: ObjectTracker, n: int, since: float) -> npt.NDArray[np.float64]:
+    """Mean position (mm, the tracker's frame) of the next ``n`` valid samples that
+    arrived at loop time ``since`` or later: none from while the marker was carried."""
+    got: list[tuple[float, float, float]] = []
+    while len(got) < n:
+        sample = await tracker.sample()
+        if sample.valid and sample.time >= since:
+            got.append(sample.position)
+    mean: npt.NDArray[np.float64] = np.asarray(got, dtype=np.float64).mean(axis=0)
+    return mean
 
 
 class _StdinLines:

@@ -121,9 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # said by the subcommand that was given them, not by the top level
-        getattr(args, "command_parser", parser).error(
-            f"unrecognized arguments: {' '.join(extra)}"
-        )
+        getattr(args, "command_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
     name = getattr(args, "command_name", args.command)
     try:
         return int(args.func(args))

@@ -207,10 +207,24 @@ def run_serve(args: argparse.Namespace) -> int:
     physics = _physics(args, cfg)
     try:
         return asyncio.run(_serve(args, cfg, physics))
-    except OSError as exc:
+    except Exception as exc:
+        os_error = _os_error(exc)
+        if os_error is None:
+            raise
         what = f"port {args.motive_port}/{args.motive_port + 1}: " if args.object else ""
-        print(f"tilenet sim serve: error: {what}{exc}", file=sys.stderr)
+        print(f"tilenet sim serve: error: {what}{os_error}", file=sys.stderr)
         return EXIT_UNREACHABLE
+
+
+def _os_error(exc: BaseException) -> OSError | None:
+    """``exc`` or the first OSError inside (nested) exception groups (the array's TaskGroup)."""
+    if isinstance(exc, BaseExceptionGroup):
+        for inner in exc.exceptions:
+            found = _os_error(inner)
+            if found is not None:
+                return found
+        return None
+    return exc if isinstance(exc, OSError) else None
 
 
 def tracker_url(command_port: int) -> str:

@@ -8,11 +8,12 @@ SIGINT on exit (its own summary line is kept in :attr:`ServedArray.stderr`).
 
 from __future__ import annotations
 
-import select
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from types import TracebackType
 
@@ -66,21 +67,40 @@ class ServedArray:
         self.port = ""
         self.tracker = ""
         self.stderr = ""
+        self._lines: queue.Queue[str] = queue.Queue()
 
     def _line(self) -> str:
+        """The next stdout line (a reader thread: a buffered readline would hide the
+        second of two lines printed together from ``select``)."""
+        try:
+            line = self._lines.get(timeout=self.start_timeout_s)
+        except queue.Empty:
+            raise AssertionError(
+                f"tilenet sim serve {' '.join(self.args)} printed nothing"
+            ) from None
+        if not line:
+            raise AssertionError(f"tilenet sim serve {' '.join(self.args)} ended")
+        return line.strip()
+
+    def _read_stdout(self) -> None:
         assert self.proc is not None
         assert self.proc.stdout is not None
-        ready, _, _ = select.select([self.proc.stdout], [], [], self.start_timeout_s)
-        assert ready, f"tilenet sim serve {' '.join(self.args)} printed nothing"
-        return self.proc.stdout.readline().strip()
+        for line in self.proc.stdout:
+            self._lines.put(line)
+        self._lines.put("")
 
     def __enter__(self) -> ServedArray:
         self.proc = popen("sim", "serve", *self.args)
-        self.port = self._line()
-        assert self.port.startswith("/dev/"), self.port
-        if "--object" in self.args:
-            self.tracker = self._line()
-            assert self.tracker.startswith("natnet://"), self.tracker
+        threading.Thread(target=self._read_stdout, daemon=True).start()
+        try:
+            self.port = self._line()
+            assert self.port.startswith("/dev/"), self.port
+            if "--object" in self.args:
+                self.tracker = self._line()
+                assert self.tracker.startswith("natnet://"), self.tracker
+        except AssertionError as exc:
+            self.stop()  # never leave it running
+            raise AssertionError(f"{exc}; its stderr: {self.stderr}") from None
         return self
 
     def stop(self) -> int:
@@ -88,11 +108,13 @@ class ServedArray:
         assert self.proc is not None
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
+        assert self.proc.stderr is not None
         try:
-            _, self.stderr = self.proc.communicate(timeout=30)
+            self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            _, self.stderr = self.proc.communicate()
+            self.proc.wait()
+        self.stderr = self.proc.stderr.read()
         return int(self.proc.returncode)
 
     def __exit__(
