@@ -406,3 +406,45 @@ def test_json_output_is_still_whole_when_read(capsys: pytest.CaptureFixture[str]
     code, out, err = _code_out_err(["discover", "--port", "sim://2x2", "--json"], capsys)
     assert code == 0, err
     assert json.loads(out)["complete"] is True
+
+
+def test_mcap_without_the_extra_is_refused_before_the_array_is_opened(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec("mcap") is not None:
+        pytest.skip("the mcap extra is installed here")
+    from tilenet.tracking import TrackRecorder, TrackSample
+
+    track = tmp_path / "t.jsonl"
+    with TrackRecorder(track) as w:
+        w.write(TrackSample(0.0, 0.0, 0.0, 25.0))
+    argv = ["run", "--port", MISSING_PORT, "--target", "0,0", "--tracker", f"replay:{track}"]
+    code, _, err = _code_out_err([*argv, "--record", str(tmp_path / "x.mcap")], capsys)
+    line = _one_line(err)
+    assert code == EXIT_USAGE  # not 3: the missing port was never opened
+    assert "--record *.mcap needs the mcap extra" in line
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "--port", "sim://2x2", "--start", "-130.5,130.5", "--target", "130.5,-130.5"],
+        ["run", "--port", "sim://2x2", "--start", "-130.5,-130.5", "--target", "-1e2,1.3e2"],
+    ],
+)
+def test_negative_values_need_no_equals(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = _code_out_err([*argv, "--dry-run", "--quiet"], capsys)
+    assert code == 0, err
+    assert "dry run OK" in out
+
+
+def test_a_negative_pose_needs_no_equals(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = _code_out_err(
+        ["tile", "--port", "sim://1x1", "pose", "-1.2", "0.2", "100", "--wait"], capsys
+    )
+    assert code == 0, err
+    assert out.startswith("pose taken by (0, 0): δ -1.2000 rad")
