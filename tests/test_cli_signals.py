@@ -76,3 +76,20 @@ def test_ctrl_c_on_run_says_what_it_did(tmp_path: Path) -> None:
     assert hold == [{**hold[0], "tiles": 4, "of": 4}]
     said = [ln for ln in err.splitlines() if ln.startswith("tilenet run")]
     assert said == ["tilenet run: stopped (SIGINT); 4 of 4 tiles left in safe hold"]
+
+
+def test_ctrl_c_on_conformance_holds_every_tile() -> None:
+    with ServedArray("--array", "2x2", "--duration", "300") as served:
+        suite = popen("conformance", "--port", served.port)
+        assert suite.stdout is not None
+        ran = 0
+        for line in suite.stdout:  # a few cases in: tiles are being moved and restored
+            ran += line.startswith(("PASS", "FAIL", "SKIP", "ERROR"))
+            if ran == 4:
+                break
+        suite.send_signal(signal.SIGINT)
+        _, err = suite.communicate(timeout=60)
+        after = tilenet("array", "--port", served.port, "state", "--json")
+    assert suite.returncode == 130
+    assert err == "tilenet conformance: stopped (SIGINT); Hold broadcast to every tile\n"
+    assert {s["mode"] for s in json.loads(after.stdout)} == {"SAFE_HOLD"}
