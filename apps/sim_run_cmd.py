@@ -70,6 +70,14 @@ def register(sim_sub: Any) -> None:
         metavar="X,Y",
         help="target, mm array frame (repeat for several legs in order)",
     )
+    _add_task_options(p)
+    _add_model_options(p)
+    _add_output_options(p)
+    p.set_defaults(func=run)
+
+
+def _add_task_options(p: argparse.ArgumentParser) -> None:
+    """``--cycle``, ``--cycles``, ``--seed``."""
     p.add_argument(
         "--cycle",
         choices=("tiles", "material"),
@@ -87,6 +95,10 @@ def register(sim_sub: Any) -> None:
         metavar="N",
         help="seed for bus, tracker, physics (0)",
     )
+
+
+def _add_model_options(p: argparse.ArgumentParser) -> None:
+    """The physics, the controller, time and the tracker's imperfections."""
     p.add_argument(
         "--physics",
         choices=("25d", "sheet", "mujoco"),
@@ -134,13 +146,16 @@ def register(sim_sub: Any) -> None:
         metavar="HZ",
         help="how often the physics reads the motors' poses (100 Hz)",
     )
+
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
+    """``--out``, ``--no-figure``, ``--json``, ``--log``."""
     p.add_argument(
         "--out", type=Path, default=Path("out/sim"), metavar="DIR", help="output folder (out/sim)"
     )
     p.add_argument("--no-figure", action="store_true", help="do not write trajectory.png")
     p.add_argument("--json", action="store_true", help="print the outcome as JSON")
     p.add_argument("--log", action="store_true", help="coordinator logs (warnings) to stderr")
-    p.set_defaults(func=run)
 
 
 def _spec(args: argparse.Namespace) -> Any:

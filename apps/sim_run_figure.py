@@ -33,6 +33,28 @@ _REGION_LABEL = {
 }
 
 
+def _draw_regions(ax: Any, partition: RegionPartition, rectangle: Any) -> None:
+    """Every region shaded by kind, and the array outline."""
+    for rid in partition:
+        reg = partition.region(rid)
+        bx0, bx1, by0, by1 = reg.bounds
+        ax.add_patch(
+            rectangle(
+                (bx0, by0),
+                bx1 - bx0,
+                by1 - by0,
+                facecolor=_FILL[reg.kind],
+                edgecolor="#9a9a9a",
+                linewidth=0.5,
+                zorder=0,
+            )
+        )
+    x0, x1, y0, y1 = partition.outline
+    ax.add_patch(
+        rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="black", linewidth=1.2)
+    )
+
+
 def _legend(ax: Any, plt: Any, *, has_path: bool, failed: bool) -> None:
     """What the markers and the shading mean, below the plot (it never hides the path)."""
     from matplotlib.lines import Line2D
@@ -120,23 +142,7 @@ def plot_trajectories(
     out.parent.mkdir(parents=True, exist_ok=True)
     x0, x1, y0, y1 = partition.outline
     fig, ax = plt.subplots(figsize=(5.2, 5.2 * (y1 - y0) / (x1 - x0) + 1.2), dpi=150)
-    for rid in partition:
-        reg = partition.region(rid)
-        bx0, bx1, by0, by1 = reg.bounds
-        ax.add_patch(
-            Rectangle(
-                (bx0, by0),
-                bx1 - bx0,
-                by1 - by0,
-                facecolor=_FILL[reg.kind],
-                edgecolor="#9a9a9a",
-                linewidth=0.5,
-                zorder=0,
-            )
-        )
-    ax.add_patch(
-        Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, edgecolor="black", linewidth=1.2)
-    )
+    _draw_regions(ax, partition, Rectangle)
     colours = plt.get_cmap("viridis" if len(tracks) > 1 else "tab10")
     numbered = (
         number_targets if number_targets is not None else any(len(t.targets) > 1 for t in tracks)

@@ -124,6 +124,12 @@ def register_serve(sim_sub: Any) -> None:
         metavar="S",
         help="stop after S seconds (default: serve until Ctrl-C)",
     )
+    _add_object_options(s)
+    s.set_defaults(func=run_serve)
+
+
+def _add_object_options(s: argparse.ArgumentParser) -> None:
+    """``--object``, ``--start``, ``--object-id``, ``--physics``, ``--motive-port``."""
     g = s.add_argument_group("simulated object and Motive")
     g.add_argument("--object", choices=OBJECTS, default=None, help="put this object on the array")
     g.add_argument(
@@ -153,7 +159,6 @@ def register_serve(sim_sub: Any) -> None:
         metavar="PORT",
         help="the simulated Motive's command port; data goes to PORT+1 (default 1510)",
     )
-    s.set_defaults(func=run_serve)
 
 
 def _array_config(args: argparse.Namespace) -> Any:

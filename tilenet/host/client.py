@@ -202,14 +202,8 @@ class ArrayClient:
         limit = asyncio.Semaphore(concurrency) if concurrency is not None else None
 
         async def one(req: TileRequest[B]) -> None:
-            outcome: Outcome[B]
             async with limit if limit is not None else contextlib.nullcontext():
-                try:
-                    outcome = await self.request(req)
-                except Nacked as exc:
-                    outcome = exc
-                except (ReplyTimeout, UnexpectedReply) as exc:
-                    outcome = Timeout(exc)
+                outcome = await self._outcome(req)
             got[req.tile] = outcome
             if on_outcome is not None:
                 on_outcome(req, outcome)
@@ -231,6 +225,15 @@ class ArrayClient:
                 if on_outcome is not None:
                     on_outcome(req, cut)
         return {t: got[t] for t in tiles}
+
+    async def _outcome(self, req: TileRequest[B]) -> Outcome[B]:
+        """One request's outcome: the reply, the refusal, or a Timeout (never raised)."""
+        try:
+            return await self.request(req)
+        except Nacked as exc:
+            return exc
+        except (ReplyTimeout, UnexpectedReply) as exc:
+            return Timeout(exc)
 
     async def _replies(
         self, requests: Iterable[TileRequest[B]], concurrency: int
