@@ -141,6 +141,26 @@ def _check(args: argparse.Namespace) -> None:
             raise UsageError(f"cannot write {path}: no folder {path.parent}")
 
 
+def check_view_options(args: argparse.Namespace) -> None:
+    """Every viewer option checked, nothing opened: a :class:`UsageError` (one line) for a bad one.
+
+    For commands that must refuse bad arguments before any work starts (creating
+    their output folder included); :func:`open_view` runs the same checks.
+    """
+    if not view_requested(args):
+        if getattr(args, "speed", None) is not None:
+            raise UsageError("--speed paces a watched run: give --view (or --animate) too")
+        return
+    _check(args)
+    if args.animate is not None:
+        from tilenet.viewer.animation import AnimationError, check_animation_path
+
+        try:
+            check_animation_path(args.animate)
+        except AnimationError as exc:
+            raise UsageError(str(exc)) from None
+
+
 def open_view(args: argparse.Namespace, *, title: str) -> LiveView | None:
     """The view the options ask for (None if none); :class:`UsageError` for bad ones.
 
@@ -148,11 +168,9 @@ def open_view(args: argparse.Namespace, *, title: str) -> LiveView | None:
     stderr), then the animation; raises UsageError naming the extra if
     ``rerun-sdk`` or matplotlib is missing.
     """
+    check_view_options(args)
     if not view_requested(args):
-        if getattr(args, "speed", None) is not None:
-            raise UsageError("--speed paces a watched run: give --view (or --animate) too")
         return None
-    _check(args)
     backends: list[ViewBackend] = []
     rerun = anim = None
     if args.animate is not None:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from apps.cli import UsageError, add_command
+from apps.exit_codes import epilog
 from apps.view_args import tcp_port
 
 EXIT_OK = 0
@@ -36,7 +37,11 @@ EXIT_OK = 0
 
 def register(subparsers: Any) -> None:
     p = add_command(
-        subparsers, "view", help="replay a run recording in the viewer, or animate it", doc=__doc__
+        subparsers,
+        "view",
+        help="replay a run recording in the viewer, or animate it",
+        doc=__doc__,
+        epilog=epilog(uses=(0, 130)),
     )
     p.add_argument("recording", type=Path, help="a run recording (.jsonl or .mcap)")
     p.add_argument("--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording")
