@@ -3,7 +3,8 @@
 Writes three PNG figures into ``--out`` (single-tile workspace from above, full
 vs radially symmetric; α_max and β_max/√2 against D; largest φ and γ against L
 for several r with the prototype's L marked) and a ``summary.json``; with
-``--json`` the same numbers go to stdout.
+``--json`` the same numbers go to stdout. The two sweeps show their progress
+(:mod:`apps.progress`).
 """
 
 from __future__ import annotations
@@ -11,15 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from apps.cli import UsageError
+from apps.cli import UsageError, add_command
+from apps.exit_codes import epilog
+from apps.progress import progress_task
+from apps.values import input_file, make_output_dir, number
 from tilenet.frames import delta_array_to_tile
 from tilenet.geometry import ArrayGeometry, ConfigError, load_array_geometry
 from tilenet.kinematics import (
@@ -31,6 +32,8 @@ from tilenet.kinematics import (
 )
 from tilenet.pose_table import Role, Transition, default_pose_table
 from tilenet.workspace import (
+    SharedWorkspace,
+    TautOptimum,
     alpha_beta_max,
     check_material,
     flat_r_range,
@@ -41,7 +44,9 @@ from tilenet.workspace import (
     taut_optimum,
 )
 
-Progress = Callable[[float], None]
+#: Largest pitch and material length the analysis takes, mm (10 m: far beyond any
+#: array; above it the sweeps' grids lose meaning and, near 1e308, overflow).
+MAX_LENGTH_MM = 10_000.0
 ROLE_TILES: dict[Role, tuple[int, int]] = {
     Role.NW: (0, 0),
     Role.NE: (0, 1),
@@ -51,19 +56,45 @@ ROLE_TILES: dict[Role, tuple[int, int]] = {
 TAUT_RADII = (30.0, 50.0, 70.0, 90.0, 110.0)
 
 
+DESCRIPTION = """\
+The paper's workspace analysis for one tile geometry: three PNG figures in
+--out (the single-tile workspace from above, full against radially symmetric;
+α_max and β_max/√2 against the pitch D; the largest φ and γ against the
+material length L for several r, the prototype's L marked) and summary.json;
+--json prints the numbers on stdout. The sweeps show their progress on stderr.
+
+Examples:
+  tilenet workspace --out out/workspace
+  tilenet workspace --spacing 300 --length 180 --grid coarse --json
+"""
+
+
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
+    p = add_command(
+        subparsers,
         "workspace",
         help="workspace figures and numbers (α_max, β_max, L_min, pulling taut, pose table)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=DESCRIPTION,
+        epilog=epilog(ok="figures and summary.json written", uses=(0, 130)),
     )
-    p.add_argument("--out", type=Path, default=Path("out/workspace"), help="output folder")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/workspace"), metavar="DIR", help="output folder"
+    )
     p.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
     p.add_argument("--plate-model", choices=("mirror", "paper"), help="plate orientation model")
-    p.add_argument("--spacing", type=float, help="D: tile pitch, mm (default 261)")
-    p.add_argument("--length", type=float, help="L: material length, mm (default 150)")
-    p.add_argument("--config", type=Path, help="array geometry TOML file")
+    p.add_argument(
+        "--spacing",
+        type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        metavar="MM",
+        help="D: tile pitch, mm, more than the end-effector width (default 261)",
+    )
+    p.add_argument(
+        "--length",
+        type=number(0.0, MAX_LENGTH_MM, lo_open=True, unit="mm", what="a length"),
+        metavar="MM",
+        help="L: material length, mm (default 150)",
+    )
+    p.add_argument("--config", type=input_file, metavar="FILE", help="array geometry TOML file")
     p.add_argument(
         "--grid",
         choices=("coarse", "normal", "fine"),
@@ -71,12 +102,6 @@ def register(subparsers: Any) -> None:
         help="sampling density of the sweeps (coarse is for quick checks)",
     )
     p.set_defaults(func=run)
-
-    def one_line_error(message: str) -> None:
-        # argparse would print the usage block too; the contract is one line.
-        p.exit(2, f"tilenet workspace: error: {message}\n")
-
-    p.error = one_line_error
 
 
 _GRIDS: dict[str, dict[str, int]] = {
@@ -102,24 +127,9 @@ def _geometry(args: argparse.Namespace) -> ArrayGeometry:
             )
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
+    if array.spacing > MAX_LENGTH_MM or array.material_length > MAX_LENGTH_MM:
+        raise UsageError(f"D and L must be at most {MAX_LENGTH_MM:g} mm")
     return array
-
-
-@contextmanager
-def _progress(enabled: bool) -> Iterator[Callable[[str], Progress]]:
-    """Yields ``task(name) -> update(fraction)``; draws bars only on a terminal."""
-    if not enabled:
-        yield lambda _name: lambda _frac: None
-        return
-    from rich.progress import Progress as RichProgress
-
-    with RichProgress(transient=True) as bar:
-
-        def task(name: str) -> Progress:
-            tid = bar.add_task(name, total=1.0)
-            return lambda frac: bar.update(tid, completed=frac)
-
-        yield task
 
 
 def _deg(x: float) -> float | None:
@@ -257,29 +267,27 @@ def run(args: argparse.Namespace) -> int:
     array = _geometry(args)
     tile = array.tile
     grid = _GRIDS[args.grid]
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {args.out}: cannot create folder ({exc.strerror})") from None
-
-    with _progress(sys.stdout.isatty() and not args.json) as task:
+    make_output_dir(args.out, "--out")
+    show = not args.json
+    with progress_task("single-tile workspace", 1.0, enabled=show) as task:
         sweep = sweep_workspace(
             tile,
             n_delta=2 * grid["sweep"],
             n_phi=grid["sweep"],
             n_r=grid["sweep"],
-            progress=task("single-tile workspace"),
+            progress=task.update,
         )
-        poses = radially_symmetric_poses(tile, grid["n_r"], grid["n_phi"], grid["n_delta"])
-        low = tile.effector_width + 5.0
-        spacings = np.unique(
-            np.append(np.linspace(low, max(400.0, array.spacing), grid["spacings"]), array.spacing)
-        )
-        shared = alpha_beta_max(spacings, poses, tile, progress=task("α_max, β_max against D"))
-        lengths = np.linspace(100.0, 260.0, 161)
-        curves = pulling_taut(array.spacing, lengths, TAUT_RADII, tile)
-        optimum = taut_optimum(array.spacing, array.material_length, tile)
-        entries, material = _table(array)
+    poses = radially_symmetric_poses(tile, grid["n_r"], grid["n_phi"], grid["n_delta"])
+    low = tile.effector_width + 5.0
+    spacings = np.unique(
+        np.append(np.linspace(low, max(400.0, array.spacing), grid["spacings"]), array.spacing)
+    )
+    with progress_task("α_max, β_max against D", 1.0, enabled=show) as task:
+        shared = alpha_beta_max(spacings, poses, tile, progress=task.update)
+    lengths = np.linspace(100.0, 260.0, 161)
+    curves = pulling_taut(array.spacing, lengths, TAUT_RADII, tile)
+    optimum = taut_optimum(array.spacing, array.material_length, tile)
+    entries, material = _table(array)
 
     at = int(np.flatnonzero(shared.spacing == array.spacing)[0])
     figures = _figures(
@@ -294,16 +302,42 @@ def run(args: argparse.Namespace) -> int:
         curves.phi,
         curves.gamma,
     )
+    summary = _summary(array, args.grid, len(poses), shared, at, optimum, entries, material)
+    summary["figures"] = figures
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary, args.out)
+    return 0
+
+
+def _summary(
+    array: ArrayGeometry,
+    grid: str,
+    n_poses: int,
+    shared: SharedWorkspace,
+    at: int,
+    optimum: TautOptimum | None,
+    entries: list[dict[str, Any]],
+    material: dict[str, Any],
+) -> dict[str, Any]:
+    """The numbers of ``summary.json`` (figures added by the caller); angles in degrees.
+
+    ``shared`` is :func:`~tilenet.workspace.alpha_beta_max`'s result, ``at`` the index
+    of the array's own spacing in it, ``optimum`` :func:`~tilenet.workspace.taut_optimum`'s.
+    """
+    tile = array.tile
     phi_dirs = np.linspace(0.0, 2 * math.pi, 361)
     peak_r, peak_phi = rs_peak(tile)
-    summary: dict[str, Any] = {
+    return {
         "geometry": {
             "spacing_mm": array.spacing,
             "material_length_mm": array.material_length,
             "strain_margin": array.strain_margin,
             "plate_model": tile.plate_model,
-            "grid": args.grid,
-            "poses_in_grid": len(poses),
+            "grid": grid,
+            "poses_in_grid": n_poses,
         },
         "r_range_at_phi0_mm": list(flat_r_range(tile)),
         "phi_max_r90_deg": {
@@ -327,14 +361,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "canonical_table": entries,
         "canonical_table_material": material,
-        "figures": figures,
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        _print_summary(summary, args.out)
-    return 0
 
 
 def _print_summary(s: dict[str, Any], out: Path) -> None:

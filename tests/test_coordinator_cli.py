@@ -25,16 +25,21 @@ from tilenet.tracking import TrackRecorder, TrackSample
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture
-def served_array() -> Iterator[str]:
-    """``tilenet sim serve --array 2x2`` in a subprocess; yields the pty path it prints."""
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "apps.cli", "sim", "serve", "--array", "2x2", "--duration", "120"],
+def _cli(*argv: str) -> subprocess.Popen[str]:
+    """``tilenet ARGV...`` in a subprocess, stdout and stderr piped as text."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "apps.cli", *argv],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+
+
+@pytest.fixture
+def served_array() -> Iterator[str]:
+    """``tilenet sim serve --array 2x2`` in a subprocess; yields the pty path it prints."""
+    proc = _cli("sim", "serve", "--array", "2x2", "--duration", "120")
     try:
         assert proc.stdout is not None
         ready, _, _ = select.select([proc.stdout], [], [], 30.0)
@@ -65,6 +70,12 @@ async def _tile_states(port: str) -> dict[tuple[int, int], tuple[TileMode, tuple
             return out
     finally:
         await link.close()
+
+
+def _run_replay(track: Path, record: Path, *extra: str) -> int:
+    """``tilenet run`` on sim://2x2 to (140, 130.5) following the recorded ``track``."""
+    argv = ["run", "--port", "sim://2x2", "--tracker", f"replay:{track}", "--target=140,130.5"]
+    return main([*argv, "--record", str(record), "--quiet", *extra])
 
 
 def test_dry_run_against_the_pty_bridged_virtual_array(
@@ -142,22 +153,7 @@ def test_full_run_over_sim_with_a_replayed_track(
                 w.write(TrackSample(t, x, y, 25.0))
                 t = round(t + 0.02, 6)
     run_log = tmp_path / "run.jsonl"
-    code = main(
-        [
-            "run",
-            "--port",
-            "sim://2x2",
-            "--tracker",
-            f"replay:{rec}",
-            "--target=140,130.5",
-            "--max-time",
-            "20",
-            "--record",
-            str(run_log),
-            "--json",
-            "--quiet",
-        ]
-    )
+    code = _run_replay(rec, run_log, "--max-time", "20", "--json")
     out = json.loads(capsys.readouterr().out)
     assert code == 0, out
     assert out["reached"] is True
@@ -171,7 +167,7 @@ def test_full_run_over_sim_with_a_replayed_track(
     [
         (["--target=500,0", "--start=0,0", "--dry-run"], "target (500.0, 0.0) mm is off the array"),
         (["--target=0,0"], "--tracker is required"),
-        (["--target=0", "--start=0,0", "--dry-run"], "--target must be two numbers"),
+        (["--target=0", "--start=0,0", "--dry-run"], "--target: expected X,Y in mm"),
         (["--target=0,0", "--tracker", "ftp://x"], "scheme"),
         (["--target=0,0", "--start=0,0", "--dry-run", "--array", "nope.toml"], "--array must be"),
     ],
@@ -202,23 +198,14 @@ def test_sigterm_leaves_every_tile_in_safe_hold(tmp_path: Path) -> None:
     with TrackRecorder(rec) as w:
         for k in range(3000):  # 60 s of an object that never moves
             w.write(TrackSample(k * 0.02, -130.5, 130.5, 25.0))
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "apps.cli",
-            "run",
-            "--port",
-            "sim://2x2",
-            "--tracker",
-            f"replay:{rec}",
-            "--target=140,130.5",
-            "--log-json",
-        ],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    proc = _cli(
+        "run",
+        "--port",
+        "sim://2x2",
+        "--tracker",
+        f"replay:{rec}",
+        "--target=140,130.5",
+        "--log-json",
     )
     try:
         assert proc.stderr is not None
@@ -248,19 +235,7 @@ def test_mcap_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
         for k in range(150):  # 3 s on the target tile
             w.write(TrackSample(k * 0.02, 140.0, 130.5, 25.0))
     out_file = tmp_path / "run.mcap"
-    code = main(
-        [
-            "run",
-            "--port",
-            "sim://2x2",
-            "--tracker",
-            f"replay:{rec}",
-            "--target=140,130.5",
-            "--record",
-            str(out_file),
-            "--quiet",
-        ]
-    )
+    code = _run_replay(rec, out_file)
     assert code == 0, capsys.readouterr().out
     records = read_mcap_run(out_file)
     kinds = [r["kind"] for r in records]
