@@ -22,7 +22,7 @@ from tilenet.host import DEFAULT_RETRY, ArrayClient
 
 
 def _grid_sizes(va: VirtualArray) -> set[tuple[int, int]]:
-    return {(agent.grid_rows, agent.grid_cols) for _, agent in va.tiles()}
+    return {(agent.state.grid_rows, agent.state.grid_cols) for _, agent in va.tiles()}
 
 
 def test_enumeration_never_tells_the_tiles_a_size() -> None:
