@@ -21,15 +21,22 @@ _T00 = tile_address(0, 0)
 _REQ = Flags.ACK_REQUESTED
 _RSP = Flags.RESPONSE
 _BIG = 0xFFFFFFF0
+#: Enumeration epoch of the Enumerate and Assign examples.
+_EPOCH = 0x5EED0001
 
 
 #: Joint angles of the examples, legs 1..3, rad.
 _THETA = (0.6982, 0.5, 1.2)
 #: One message per type id, in type-id order (messages are frozen: shared safely).
 _EXAMPLES: tuple[m.Message, ...] = (
-    m.Message(m.Enumerate(0, 0, 0, 4, 4), seq=1, src=HOST, dst=LOCAL, flags=_REQ),
+    m.Message(m.Enumerate(0, 0, 0, 4, 4, _EPOCH), seq=1, src=HOST, dst=LOCAL, flags=_REQ),
     m.Message(
-        m.Assign(Port.E, 1, _T00, 4, 4, 1), seq=2, src=_T00, dst=LOCAL, flags=_REQ, hop_limit=1
+        m.Assign(Port.E, 1, _T00, 4, 4, 1, _EPOCH),
+        seq=2,
+        src=_T00,
+        dst=LOCAL,
+        flags=_REQ,
+        hop_limit=1,
     ),
     m.Message(m.GetNeighbours(), seq=3, src=HOST, dst=_T12, flags=_REQ),
     m.Message(

@@ -349,11 +349,24 @@ class HostExchange:
         self.baud: float = 1_000_000.0
         self.stats = SessionStats()
         self._seq = (secrets.randbelow(0x10000) if first_seq is None else first_seq) & 0xFFFF
+        # Enumeration epochs (docs/protocol.md §7.4.4) count up from a random start, so
+        # two host programs (each with its own counter, loop clocks that may both start
+        # at 0 under virtual time) pick the same epoch with probability 2⁻³² only.
+        self._epoch = secrets.randbits(32) if first_seq is None else first_seq << 16
         self._requests: dict[int, _Request] = {}  # by key (the seq the caller started)
         self._by_seq: dict[int, _Request] = {}  # by the seq now on the wire
         self._answered: OrderedDict[tuple[int, int], _Answered] = OrderedDict()
 
     # -- building requests ------------------------------------------------------------------
+    def new_epoch(self) -> int:
+        """A fresh enumeration epoch (u32, wraps) for the next Enumerate (§7.4.4).
+
+        Never the one returned last, so re-enumerating in the same session always
+        makes every tile take the new assignment and report again.
+        """
+        self._epoch = (self._epoch + 1) & 0xFFFFFFFF
+        return self._epoch
+
     def next_seq(self) -> int:
         """A fresh sequence number (u16, wraps), never one with a request in flight."""
         for _ in range(0x10000):

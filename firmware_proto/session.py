@@ -159,6 +159,10 @@ class HostSession:
             raise SessionClosed("session is not open (use `async with`)")
 
     # -- sending ----------------------------------------------------------------------------
+    def new_epoch(self) -> int:
+        """A fresh enumeration epoch for the next Enumerate (``HostExchange.new_epoch``)."""
+        return self.core.new_epoch()
+
     def next_seq(self) -> int:
         """A fresh sequence number (u16, wraps), never one with a request in flight."""
         return self.core.next_seq()

@@ -46,7 +46,7 @@ def test_a_size_left_by_another_host_is_cleared() -> None:
             client = ArrayClient(s)
             await client.discover()
             stale = len(await client.survey())
-            # ... until a new enumeration, which goes through a scratch root first.
+            # ... until a new enumeration, whose fresh epoch resets every tile (§7.4.4).
             await client.enumerate(settle_s=0.3)
             topo = await client.discover()
             return stale, len(topo), _grid_sizes(va), topo.complete

@@ -243,10 +243,12 @@ class Endpoint:
 
     # -- setup and restoration ----------------------------------------------------------------
     async def enumerate(self) -> m.Ack:
-        """Enumerate from the USB tile: it becomes ``options.root``; the rest follow."""
+        """Enumerate from the USB tile under a fresh epoch: it becomes ``options.root``;
+        every other tile takes a new assignment and reports it (§7.4.4)."""
         row, col, yaw = self.options.root
         rows, cols = self.options.expected_grid or (0, 0)
-        ack = await self.session.command(m.Enumerate(row, col, yaw, rows, cols), dst=LOCAL)
+        body = m.Enumerate(row, col, yaw, rows, cols, epoch=self.session.new_epoch())
+        ack = await self.session.command(body, dst=LOCAL)
         self.session.root = tile_address(row, col)
         return ack
 

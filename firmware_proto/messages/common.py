@@ -23,6 +23,7 @@ __all__ = [
     "Delta",
     "EncoderReversed",
     "EncoderZero",
+    "Epoch",
     "GridCols",
     "GridRows",
     "Phi",
@@ -43,6 +44,9 @@ Saturate = Annotated[bool, Bool("saturate instead of rejecting")]
 RequestHops = Annotated[int, UInt(0, 255, "links", "hops the request had travelled on arrival")]
 GridRows = Annotated[int, UInt(0, MAX_COORD + 1, "", "grid rows, 0 = unknown")]
 GridCols = Annotated[int, UInt(0, MAX_COORD + 1, "", "grid columns, 0 = unknown")]
+#: Enumeration epoch: the host picks a fresh one per Enumerate; a tile re-identifies
+#: when an Assign's (root, epoch) differs from the pair it holds (docs/protocol.md §7.4).
+Epoch = Annotated[int, UInt(0, 0xFFFFFFFF, "", "enumeration epoch, fresh per Enumerate")]
 EncoderZero = Annotated[
     tuple[int, ...],
     UIntx(3, 0, ENCODER_COUNTS - 1, "counts", "encoder reading at θ = 0, legs 1..3"),

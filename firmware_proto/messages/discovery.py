@@ -12,7 +12,7 @@ from firmware_proto.addresses import MAX_COORD, Port
 from firmware_proto.enums import Capability
 from firmware_proto.fields import Bool, Boolx, Bytes, Enum, Str, UInt, UIntx
 from firmware_proto.messages.body import LINK_LOCAL, REPLY, Body, register, request
-from firmware_proto.messages.common import GridCols, GridRows, RequestHops
+from firmware_proto.messages.common import Epoch, GridCols, GridRows, RequestHops
 
 __all__ = [
     "Assign",
@@ -36,6 +36,8 @@ class Enumerate(Body):
     The root takes coordinate (row, col) and mounting yaw ``yaw`` (quarter turns
     CCW), records that the host is on its USB port, acks, then sends Assign on
     each cardinal link. ``rows``/``cols`` give the grid size, 0 = unknown.
+    ``epoch`` names this enumeration: the host picks a fresh one each time, and
+    every tile that holds another (root, epoch) pair takes the new assignment.
     """
 
     CONTRACT = request()
@@ -45,6 +47,7 @@ class Enumerate(Body):
     yaw: Annotated[int, UInt(0, 3, "quarter turns", "root's mounting yaw, CCW")] = 0
     rows: GridRows = 0
     cols: GridCols = 0
+    epoch: Epoch = 0
 
 
 @register(0x02)
@@ -55,8 +58,10 @@ class Assign(Body):
     The receiver, arriving on its physical port Q, takes coordinate
     ``neighbour_coord(src, direction)`` and yaw ``yaw_from_link(direction, Q)``,
     records ``root`` (the tile the host is attached to) for replies to HOST, and
-    propagates Assign on its other links (first assignment wins; a later
-    inconsistent one is reported as miswired in NeighbourReport).
+    propagates Assign on its other links. Within one enumeration — one
+    (root, epoch) pair — the first assignment wins and a later inconsistent one is
+    reported as miswired in NeighbourReport; an Assign with another (root, epoch)
+    than the receiver holds starts a new identity (docs/protocol.md §7.4).
     """
 
     CONTRACT = request()
@@ -72,6 +77,7 @@ class Assign(Body):
     rows: GridRows = 0
     cols: GridCols = 0
     depth: Annotated[int, UInt(0, 255, "links", "links from the root to the receiver")] = 1
+    epoch: Epoch = 0
 
 
 @register(0x04)

@@ -106,6 +106,8 @@ class AgentState:
     port_dir: tuple[Port, ...] = field(default_factory=lambda: _port_tables(0)[0])
     dir_port: tuple[Port, ...] = field(default_factory=lambda: _port_tables(0)[1])
     root: int | None = None
+    #: Enumeration epoch of the assignment held (with ``root``), §7.4.4; None until assigned.
+    epoch: int | None = None
     host_attached: bool = False
     grid_rows: int = 0
     grid_cols: int = 0

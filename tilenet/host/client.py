@@ -65,26 +65,13 @@ from tilenet.host import requests as rq
 from tilenet.host.requests import Outcome, TileRequest, Timeout, reply_or_raise
 from tilenet.host.topology import ArrayTopology, build_topology
 
-__all__ = ["DEFAULT_RETRY", "SCRATCH_SETTLE_S", "ArrayClient", "scratch_root"]
+__all__ = ["DEFAULT_RETRY", "ArrayClient"]
 
 B = TypeVar("B", bound=m.Body)
 
 #: Retries as the spec says, but never a first timeout under 50 ms: a host's USB
 #: stack and a loaded machine are slower than the wire figures.
 DEFAULT_RETRY = RetryPolicy(min_timeout_s=0.05)
-
-#: Offset of the scratch root (rows and columns) — more than any array (64 × 64) spans,
-#: so no tile's scratch coordinate is its real one, and within the address space.
-SCRATCH_OFFSET = 64
-#: Loop seconds at least between the scratch Enumerate and the real one: the scratch
-#: Assign wave must have reached every tile, or its late Assigns would win again.
-SCRATCH_SETTLE_S = 0.2
-
-
-def scratch_root(root: TileIndex) -> TileIndex:
-    """A root coordinate other than ``root`` under which every tile of an array up to
-    64 × 64 still gets a valid coordinate (0..MAX_COORD)."""
-    return (root[0] + SCRATCH_OFFSET, root[1] + SCRATCH_OFFSET)
 
 
 class ArrayClient:
@@ -247,30 +234,22 @@ class ArrayClient:
     async def enumerate(self, *, settle_s: float = 0.2) -> m.Ack:
         """Make the USB tile the root at :attr:`root`; wait ``settle_s`` s for Assign to spread.
 
-        The grid size sent in Enumerate is always 0 × 0 (unknown): a tile keeps the
-        size it was first told by a root until a *different* root enumerates it
-        (protocol §7.4.4), so a size the host had not verified (a mistyped
-        ``--array``) would stay in the tiles and make them drop frames to the rest
-        of the array. The size is learnt by :meth:`discover` instead. For the same
-        reason an array that is already enumerated is first enumerated from a
-        scratch root (:func:`scratch_root`) and then from :attr:`root`: every tile
-        then drops whatever identity and size an earlier host left in it.
+        The Enumerate carries a fresh epoch (``HostSession.new_epoch``), so every tile
+        drops whatever identity and grid size an earlier enumeration — by this host or
+        another — left in it, takes the new one and reports again (protocol §7.4.4).
+        The grid size sent is always 0 × 0 (unknown): a size the host had not verified
+        (a mistyped ``--array``) would make the tiles drop frames to the rest of the
+        array until the next enumeration. The size is learnt by :meth:`discover`.
         """
-        state = await self._usb_state()
-        assert isinstance(state.body, m.StateReport)
-        if not state.body.faults & Fault.NOT_ENUMERATED:
-            await self._enumerate_from(scratch_root(self.root))
-            await asyncio.sleep(max(settle_s, SCRATCH_SETTLE_S))
-        ack = await self._enumerate_from(self.root)
+        ack = await self.session.command(
+            m.Enumerate(
+                self.root[0], self.root[1], self.root_yaw, 0, 0, epoch=self.session.new_epoch()
+            ),
+            dst=LOCAL,
+        )
+        self.session.root = tile_address(*self.root)
         if settle_s > 0:
             await asyncio.sleep(settle_s)
-        return ack
-
-    async def _enumerate_from(self, root: TileIndex) -> m.Ack:
-        ack = await self.session.command(
-            m.Enumerate(root[0], root[1], self.root_yaw, 0, 0), dst=LOCAL
-        )
-        self.session.root = tile_address(*root)
         return ack
 
     async def _usb_state(self) -> m.Message:

@@ -44,9 +44,9 @@ async def topology(ep: Endpoint) -> None:
         )
     for tile in topo.tiles:
         _check_tile(topo, tile, rule)
-    # A tile reports once it is assigned: at the first enumeration (endpoint setup);
-    # a repeated Enumerate need not make already-assigned tiles report again.
-    reporters = ep.setup_reporters | unsolicited_reporters(seen)
+    # Every enumeration has a fresh epoch, so every tile — assigned before or not
+    # (a second run against the same array) — takes it and reports again (§7.4.4).
+    reporters = unsolicited_reporters(seen)
     missing = sorted(tile_coord(a) for a in set(topo.tiles) - reporters)
     require(
         not missing,

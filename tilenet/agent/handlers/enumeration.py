@@ -31,13 +31,22 @@ __all__ = ["handle_assign", "handle_enumerate", "handle_get_neighbours", "send_a
 
 
 def take_identity(
-    ctx: AgentContext, address: int, yaw: int, root: int, rows: int, cols: int, now: float
+    ctx: AgentContext,
+    address: int,
+    yaw: int,
+    root: int,
+    epoch: int,
+    grid: tuple[int, int],
+    now: float,
 ) -> None:
-    """Become ``address`` with mounting ``yaw`` under ``root`` in a rows × cols grid."""
+    """Become ``address`` with mounting ``yaw`` under (``root``, ``epoch``) in a
+    ``grid`` = (rows, cols) array (0 = unknown)."""
     st = ctx.st
     st.address = address
     st.set_yaw(yaw)
     st.root = root
+    st.epoch = epoch
+    rows, cols = grid
     st.grid_rows = rows
     st.grid_cols = cols
     st.neighbours.entries.clear()  # filed under directions that depended on the yaw
@@ -59,6 +68,7 @@ def send_assign_on(ctx: AgentContext, port: Port, depth: int = 1) -> None:
         rows=st.grid_rows,
         cols=st.grid_cols,
         depth=min(depth, 255),
+        epoch=st.epoch or 0,
     )
     ctx.net.send_on(port, Message(body, seq=st.next_seq(), src=st.address, dst=LOCAL, hop_limit=1))
 
@@ -82,7 +92,7 @@ def handle_enumerate(ctx: AgentContext, msg: Message, ps: PortState, now: float)
     address = tile_address(b.row, b.col)
     ctx.st.host_attached = ps.port is Port.USB
     _clear_miswired(ctx)
-    take_identity(ctx, address, b.yaw, address, b.rows, b.cols, now)
+    take_identity(ctx, address, b.yaw, address, b.epoch, (b.rows, b.cols), now)
     _send_assigns(ctx, None, 1)
     report_neighbours(ctx, now)
     return None
@@ -102,11 +112,12 @@ def handle_assign(ctx: AgentContext, msg: Message, ps: PortState, now: float) ->
         ps.miswired = True
         raise Refused(NackCode.BAD_VALUE, 0, f"assigned coordinate ({row}, {col}) off the grid")
     address = tile_address(row, col)
-    if not st.enumerated or b.root != st.root:
-        # First assignment, or a re-enumeration from another root (§7.4): take it.
+    if not st.enumerated or (b.root, b.epoch) != (st.root, st.epoch):
+        # First assignment, or another enumeration (root or epoch differs, §7.4.4):
+        # drop the old identity, take this one and report again.
         _clear_miswired(ctx)
         st.host_attached = False
-        take_identity(ctx, address, yaw, b.root, b.rows, b.cols, now)
+        take_identity(ctx, address, yaw, b.root, b.epoch, (b.rows, b.cols), now)
         _send_assigns(ctx, ps.port, b.depth + 1)
         report_neighbours(ctx, now)
     elif (address, yaw) != (st.address, st.yaw_turns):
