@@ -15,8 +15,10 @@ from firmware_proto.examples import examples
 from firmware_proto.messages import Message, StateReport
 
 __all__ = [
+    "UNKNOWN_ARRAY_TILES",
     "BudgetLine",
     "frames_per_second",
+    "granted_stream_rate_hz",
     "link_budget",
     "max_stream_rate_hz",
     "wire_bytes",
@@ -62,6 +64,9 @@ def link_budget(baud: float = DEFAULT_BAUD) -> list[BudgetLine]:
     return out
 
 
+#: Array size a tile assumes for its stream cap when enumeration gave none (§1.3).
+UNKNOWN_ARRAY_TILES = 1024
+
 _STATE_BYTES: int | None = None
 
 
@@ -82,3 +87,13 @@ def max_stream_rate_hz(n_tiles: int, baud: float = DEFAULT_BAUD, share: float = 
     if n_tiles < 1 or not 0 < share <= 1:
         raise ValueError(f"n_tiles ≥ 1 and 0 < share ≤ 1 required, got {n_tiles}, {share}")
     return share * frames_per_second(_state_bytes(), baud) / n_tiles
+
+
+def granted_stream_rate_hz(
+    requested_hz: float, rows: int, cols: int, baud: float = DEFAULT_BAUD
+) -> float:
+    """The StreamState rate a tile grants, Hz (docs/protocol.md §1.3): the request,
+    capped by :func:`max_stream_rate_hz` for the rows × cols it was told at
+    enumeration (0 × 0: :data:`UNKNOWN_ARRAY_TILES`) at its LINK_BAUD."""
+    n_tiles = rows * cols or UNKNOWN_ARRAY_TILES
+    return min(max(0.0, requested_hz), max_stream_rate_hz(n_tiles, baud))

@@ -145,7 +145,10 @@ class HostSession:
             self._receiver.cancel()
         stack, self._stack = self._stack, None
         if stack is not None:
-            await stack.__aexit__(*exc_info)
+            # The body's own exception is not handed to the TaskGroup: it would come
+            # out wrapped in an ExceptionGroup, and callers catch typed errors
+            # (EndpointSetupError, Nacked, ...). It propagates as it is when we return.
+            await stack.__aexit__(None, None, None)
 
     @property
     def is_open(self) -> bool:

@@ -36,6 +36,12 @@ CLAUSES: dict[str, str] = {
     "forwarding.failover": "§9.1",  # 9.1.2 fail-over; LinkDisable §9.4
     "reliability.duplicate": "§11.2",
     "state.stream": "§1.3",  # stream rate capped by the link budget; StreamState §7.1
+    "messages.body": "§6.1",  # bad_body; the canonical msgpack set
+    "motion.vibrate": "§7.2",
+    "states.hold": "§8.1",
+    "config.ranges": "§10",
+    "calibration": "§10",
+    "forwarding.drops": "§9.1",  # 9.1.2 HOP_LIMIT / NO_ROUTE, 9.1.4 nacked and counted
 }
 
 

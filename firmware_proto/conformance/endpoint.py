@@ -137,6 +137,9 @@ class Endpoint:
         self._disabled: list[tuple[int, int]] = []
         #: Tiles that sent the host an unsolicited NeighbourReport during setup.
         self.setup_reporters: set[int] = set()
+        #: (rows, cols) learned at set-up (:meth:`prepare`) and told the tiles in every
+        #: later Enumerate; None until then (Enumerate then says 0 × 0, unknown).
+        self.shape: tuple[int, int] | None = None
 
     # -- identity --------------------------------------------------------------------------
     @property
@@ -246,7 +249,7 @@ class Endpoint:
         """Enumerate from the USB tile under a fresh epoch: it becomes ``options.root``;
         every other tile takes a new assignment and reports it (§7.4.4)."""
         row, col, yaw = self.options.root
-        rows, cols = self.options.expected_grid or (0, 0)
+        rows, cols = self.shape or (0, 0)
         body = m.Enumerate(row, col, yaw, rows, cols, epoch=self.session.new_epoch())
         ack = await self.session.command(body, dst=LOCAL)
         self.session.root = tile_address(row, col)
@@ -313,6 +316,46 @@ class Endpoint:
                 )
             await asyncio.sleep(0.05)
 
+    async def prepare(self) -> Topology:
+        """Bring the endpoint from any state to the one every case starts from.
+
+        A bench firmware is not power-cycled between runs: it may be enumerated by
+        an earlier host, latched (watchdog or emergency stop), streaming, moving.
+        So: a broadcast Resume (clears both latches and disarms the watchdog, §8.3);
+        Enumerate under a fresh epoch telling no size, discover the array and learn
+        its shape (checked against ``options.expected_grid`` if one was given);
+        Enumerate again, now telling that shape, so every tile caps its stream
+        rate for the real array size (§1.3), and discover again (the same tiles);
+        then every tile is restored as after a case (Resume, StreamState(0),
+        neutral pose, at rest). Raises EndpointSetupError if any step fails.
+        """
+        self.shape = None
+        await self.session.broadcast(m.Resume())
+        found = await self._enumerate_and_discover()
+        grid = self.options.expected_grid
+        if grid is not None and found.shape != grid:
+            raise EndpointSetupError(
+                f"expected a {grid[0]}×{grid[1]} array, enumeration found "
+                f"{found.shape[0]}×{found.shape[1]} ({len(found)} tiles: {list(found.coords)})"
+            )
+        self.shape = found.shape
+        topology = await self._enumerate_and_discover()
+        if topology.coords != found.coords:
+            raise EndpointSetupError(
+                f"re-enumerated as {self.shape[0]}×{self.shape[1]}, the tiles found changed: "
+                f"{list(found.coords)} then {list(topology.coords)}"
+            )
+        self._dirty = set(topology.tiles)
+        await self.restore()
+        return topology
+
+    async def _enumerate_and_discover(self) -> Topology:
+        with self.session.capture() as seen:
+            await self.enumerate()
+            topology = await self.discover()
+        self.setup_reporters = unsolicited_reporters(seen)
+        return topology
+
     async def restore(self) -> None:
         """Undo what the last case did: links, latches, motion; re-enumerate if asked."""
         session = self.session
@@ -369,7 +412,8 @@ def unsolicited_reporters(frames: list[m.Message]) -> set[int]:
 
 @contextlib.asynccontextmanager
 async def open_endpoint(options: SuiteOptions) -> AsyncIterator[Endpoint]:
-    """Open, enumerate and discover the endpoint; close its link on exit.
+    """Open the endpoint and bring it to the known state (:meth:`Endpoint.prepare`);
+    close its link on exit.
 
     Raises :class:`EndpointSetupError` (cause chained) if any step fails.
     """
@@ -382,12 +426,9 @@ async def open_endpoint(options: SuiteOptions) -> AsyncIterator[Endpoint]:
         async with HostSession(link, retry=retry) as session:
             endpoint = Endpoint(session, options)
             try:
-                with session.capture() as seen:
-                    await endpoint.enumerate()
-                    await endpoint.discover()
-                endpoint.setup_reporters = unsolicited_reporters(seen)
+                await endpoint.prepare()
             except SessionError as exc:
-                raise EndpointSetupError(f"enumeration of {options.url} failed: {exc}") from exc
+                raise EndpointSetupError(f"set-up of {options.url} failed: {exc}") from exc
             yield endpoint
     finally:
         await link.close()

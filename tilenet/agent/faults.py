@@ -27,6 +27,9 @@ flag                       what is wrapped, and the rule it breaks
                            in safe hold, but the next heartbeat clears the latch
 =========================  ===========================================================
 
+Six more (Hold, Vibrate, config ranges, calibration, bad bodies, route-drop Nacks)
+are in :mod:`tilenet.agent.faults_suite`.
+
 :class:`AgentFaults` builds each part for the agent (a conforming part when its
 flag is off), so the agent's construction has no fault branch either.
 """
@@ -47,6 +50,7 @@ from firmware_proto.dedup import DedupCache
 from firmware_proto.errors import CobsError, CrcError, ProtocolError
 from firmware_proto.header import Header
 from firmware_proto.messages import Message
+from tilenet.agent import faults_suite as suite_faults
 from tilenet.agent.context import AgentContext, Handler, Reply
 from tilenet.agent.network import Network
 from tilenet.agent.ports import PortState
@@ -203,24 +207,29 @@ class AgentFaults:
     replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
+    # The flags of tilenet.agent.faults_suite (issue 9's cases):
+    ignore_hold: bool = False
+    ignore_vibrate: bool = False
+    unchecked_config: bool = False
+    forget_calibration: bool = False
+    silent_bad_body: bool = False
+    silent_route_drops: bool = False
 
     @property
     def any(self) -> bool:
         """True when at least one rule is broken."""
-        return (
-            self.accept_bad_crc
-            or self.execute_duplicates
-            or self.replay_other_requests
-            or self.forward_to_arrival_port
-            or self.never_latch_heartbeat
-        )
+        return any(getattr(self, name) for name in self.__dataclass_fields__)
 
     def decoder(self, counters: AgentCounters) -> Decoder:
         """A port's frame decoder."""
+        if self.silent_bad_body:
+            return suite_faults.BadBodyBlindDecoder()
         return CrcBlindDecoder(counters) if self.accept_bad_crc else Decoder()
 
     def network(self, st: AgentState) -> Network:
         """The tile's port I/O."""
+        if self.silent_route_drops:
+            return suite_faults.SilentDropNetwork(st)
         return EchoingNetwork(st) if self.forward_to_arrival_port else Network(st)
 
     def reply_cache(self, capacity: int) -> ReplyCache:
@@ -237,10 +246,22 @@ class AgentFaults:
 
     def handlers(self, table: Mapping[type[m.Body], Handler]) -> Mapping[type[m.Body], Handler]:
         """The handler table."""
-        if not self.never_latch_heartbeat:
+        wrappers: dict[type[m.Body], Callable[[Handler], Handler]] = {}
+        if self.never_latch_heartbeat:
+            wrappers[m.Heartbeat] = never_latching
+        if self.ignore_hold:
+            wrappers[m.Hold] = suite_faults.acking_only
+        if self.ignore_vibrate:
+            wrappers[m.Vibrate] = suite_faults.acking_only
+        if self.unchecked_config:
+            wrappers[m.SetConfig] = suite_faults.unchecked_config
+        if self.forget_calibration:
+            wrappers[m.SetCalibration] = suite_faults.acking_only
+        if not wrappers:
             return table
         wrapped = dict(table)
-        wrapped[m.Heartbeat] = never_latching(table[m.Heartbeat])
+        for cls, wrap in wrappers.items():
+            wrapped[cls] = wrap(table[cls])
         return MappingProxyType(wrapped)
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from firmware_proto import messages as m
 from firmware_proto.addresses import HOST, Port
+from firmware_proto.budget import UNKNOWN_ARRAY_TILES
 from firmware_proto.enums import ConfigKey, Fault
 from firmware_proto.messages import Message
 from tilenet.agent.context import AgentContext
@@ -103,7 +104,7 @@ def start_stream(ctx: AgentContext, rate: float, dst: int, now: float) -> float:
     """(Re)start the state stream to ``dst`` at ``rate`` Hz, capped by the link
     budget shared by the array; returns the granted rate (0: stopped)."""
     st = ctx.st
-    n_tiles = max(1, st.grid_rows * st.grid_cols)
+    n_tiles = st.grid_rows * st.grid_cols or UNKNOWN_ARRAY_TILES  # §1.3: unknown → 1024
     cap = stream_rate_cap(n_tiles, st.variables[ConfigKey.LINK_BAUD], st.config.stream_share)
     st.stream_dst = dst
     granted = st.stream.start(rate, cap, now)

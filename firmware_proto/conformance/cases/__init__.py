@@ -9,12 +9,16 @@ from __future__ import annotations
 
 from firmware_proto.conformance.cases import (  # noqa: F401  (registration by import)
     answers,
+    bodies,
+    commands,
+    drops,
     enumeration,
     framing,
     identity,
     motion,
     reliability,
     routing,
+    settings,
     streaming,
     watchdog,
 )

@@ -5,18 +5,18 @@ from __future__ import annotations
 import asyncio
 
 from firmware_proto import messages as m
-from firmware_proto.budget import max_stream_rate_hz
+from firmware_proto.budget import granted_stream_rate_hz
 from firmware_proto.conformance.case import CaseSkipped, case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
-from firmware_proto.enums import Capability
+from firmware_proto.enums import Capability, ConfigKey
 
 #: Requested stream rate, Hz; below the 1 Mbaud cap for up to 32 tiles (13 Hz at 32).
 _RATE_HZ = 10.0
-#: Array size a tile assumes when Enumerate gave none (§1.3).
-_UNKNOWN_SIZE_TILES = 1024
 #: How long the stream is counted, s.
 _WINDOW_S = 2.0
+#: Tolerance on the granted rate read back (float32 of the cap), relative.
+_GRANT_REL_TOL = 1e-3
 
 
 def _reports_from(frames: list[m.Message], tile: int) -> int:
@@ -26,6 +26,27 @@ def _reports_from(frames: list[m.Message], tile: int) -> int:
     judged by the forwarding cases, not a faster stream.
     """
     return len({f.seq for f in frames if f.src == tile and isinstance(f.body, m.StateReport)})
+
+
+async def _granted(ep: Endpoint, tile: int, rule: str) -> float:
+    """StreamState(_RATE_HZ) on ``tile``; the rate it grants (GetConfig STREAM_RATE, §1.3),
+    checked against the cap for the shape the suite told it at enumeration."""
+    rows, cols = ep.shape or (0, 0)
+    baud = await ep.config(tile, ConfigKey.LINK_BAUD)
+    expected = granted_stream_rate_hz(_RATE_HZ, rows, cols, baud)
+    await ep.command(tile, m.StreamState(_RATE_HZ))
+    reply = await ep.session.call(
+        m.GetConfig(ConfigKey.STREAM_RATE), dst=tile, expect=m.ConfigValue
+    )
+    require(
+        abs(reply.value - expected) <= _GRANT_REL_TOL * expected,
+        rule,
+        f"granted rate (ConfigValue STREAM_RATE) of tile 0x{tile:04x} for {_RATE_HZ:g} Hz "
+        f"on a {rows}×{cols} array at {baud:g} baud",
+        expected=f"{expected:.4g} Hz",
+        got=f"{reply.value:.4g} Hz",
+    )
+    return expected
 
 
 @case(
@@ -39,13 +60,9 @@ async def stream(ep: Endpoint) -> None:
     if not ep.has_capability(tile, Capability.STREAM_STATE):
         raise CaseSkipped("the tile lacks Capability.STREAM_STATE")
     ep.touched(tile)
-    # §1.3: the cap is for the array size given in Enumerate; without one, 1024 tiles.
-    grid = ep.options.expected_grid
-    cap = max_stream_rate_hz(grid[0] * grid[1] if grid else _UNKNOWN_SIZE_TILES)
-    expected = min(_RATE_HZ, cap)
     ep.session.drain_unsolicited()
     with ep.session.capture() as seen:
-        await ep.command(tile, m.StreamState(_RATE_HZ))
+        expected = await _granted(ep, tile, rule)
         await asyncio.sleep(_WINDOW_S)
         await ep.command(tile, m.StreamState(0.0))
         streamed = _reports_from(seen, tile)
