@@ -18,23 +18,23 @@ __all__ = [
 
 
 class NackCode(enum.IntEnum):
-    """Why a request was refused. A nack never moves a motor."""
+    """Why a request was refused (``#:`` text: meaning; detail). A nack never moves a motor."""
 
-    UNREACHABLE_POSE = 1  #: outside the IK workspace and saturate was false
-    JOINT_LIMIT = 2  #: a joint angle outside [theta_min, theta_max]
-    STRAIN_LIMIT = 3  #: the move would stretch the sheet beyond the strain margin
+    UNREACHABLE_POSE = 1  #: outside the IK workspace, saturate false; detail impl.-defined
+    JOINT_LIMIT = 2  #: θ outside [THETA_MIN, THETA_MAX]; detail = leg 1..3, 0 from IK
+    STRAIN_LIMIT = 3  #: sheet stretched beyond the margin; detail = array direction 0..3
     VERSION_MISMATCH = 4  #: header version ≠ ours; detail = our PROTOCOL_VERSION
     UNKNOWN_TYPE = 5  #: type id not in our catalogue; detail = the type id
-    BAD_BODY = 6  #: body does not decode to the type's fields
-    LATCHED = 7  #: emergency stop or watchdog latch active; send Resume first
-    BUSY = 8  #: cannot accept now (e.g. calibration write in progress)
-    NO_ROUTE = 9  #: a forwarder found no usable port toward dst
-    HOP_LIMIT = 10  #: hop limit reached before dst
-    NOT_CAPABLE = 11  #: the command needs a capability bit this tile lacks
+    BAD_BODY = 6  #: body does not decode to the type's fields; detail = 0
+    LATCHED = 7  #: emergency stop or watchdog latch set (send Resume); detail = 0
+    BUSY = 8  #: cannot accept now (calibrating, store busy); detail impl.-defined
+    NO_ROUTE = 9  #: a forwarder has no usable port toward dst; detail = the frame's dst
+    HOP_LIMIT = 10  #: hops reached hop_limit before dst; detail = the frame's dst
+    NOT_CAPABLE = 11  #: needs a Capability bit this tile lacks; detail = that bit
     SCHEMA_MISMATCH = 12  #: per-type schema tag ≠ ours; detail = our catalogue fingerprint
     BAD_VALUE = 13  #: a config value outside its range; detail = the ConfigKey
-    NOT_ENUMERATED = 14  #: the tile has no coordinate yet
-    NO_STAGED_MOVE = 15  #: Commit for a batch with nothing staged (unicast commit only)
+    NOT_ENUMERATED = 14  #: the tile has no coordinate yet; detail = 0
+    NO_STAGED_MOVE = 15  #: unicast Commit of a batch with nothing staged; detail = batch
     INTERNAL = 255  #: firmware fault; detail is implementation-defined
 
 
@@ -43,10 +43,10 @@ class Capability(enum.IntFlag):
 
     NONE = 0
     LINK_DISABLE = 0x01  #: implements the test-only LinkDisable command
-    VIBRATE = 0x02
-    STREAM_STATE = 0x04
+    VIBRATE = 0x02  #: implements Vibrate (without it: Nack NOT_CAPABLE)
+    STREAM_STATE = 0x04  #: implements StreamState
     PERSISTENT_CALIBRATION = 0x08  #: SetCalibration survives a power cycle
-    STAGE_COMMIT = 0x10
+    STAGE_COMMIT = 0x10  #: implements StagePose and Commit
 
 
 class TileMode(enum.IntEnum):

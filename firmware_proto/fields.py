@@ -152,7 +152,18 @@ class F32(Field):
         return f"{self.name}:f32[{self.lo!r},{self.hi!r}]"
 
     def range_text(self) -> str:
-        return f"[{self.lo:.6g}, {self.hi:.6g}]"
+        """The bounds exactly as the receiver applies them: binary32 values, each
+        printed as the shortest decimal that rounds back to it (π → 3.1415927)."""
+        return f"[{f32_text(self.lo)}, {f32_text(self.hi)}]"
+
+
+def f32_text(value: float) -> str:
+    """The shortest decimal (≤ 9 significant digits) whose binary32 rounding is ``value``."""
+    for digits in range(1, 10):
+        text = f"{value:.{digits}g}"
+        if f32(float(text)) == value:
+            return text
+    return f"{value:.9g}"
 
 
 class F32x3(F32):

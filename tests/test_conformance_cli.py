@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 
 from apps.cli import main
+from firmware_proto.conformance.runner import all_cases
 from firmware_proto.link import Link, register_scheme
 from firmware_proto.link.registry import _registered
 from sim.link_scheme import parse_sim_url
@@ -42,17 +43,20 @@ def test_passing_run_prints_a_line_per_case_and_writes_junit(
     assert code == 0, out
     assert "sim://1x1 (virtual time)" in out
     lines = [line for line in out.splitlines() if line[:4] in ("PASS", "FAIL", "SKIP", "ERRO")]
-    assert len(lines) == 24
+    n_cases = len(all_cases())
+    assert len(lines) == n_cases
     bad_crc = next(line for line in lines if "framing.bad_crc" in line)
     assert bad_crc.startswith("PASS")
     assert "§" in bad_crc
-    assert sum(line.startswith("SKIP") for line in lines) == 3  # multi-tile cases on a 1×1
-    assert "21 passed, 0 failed, 0 errors, 3 skipped on a 1×1 endpoint" in out
+    n_multi = sum(c.multi_tile for c in all_cases())
+    assert n_multi == 4
+    assert sum(line.startswith("SKIP") for line in lines) == n_multi  # multi-tile cases on 1×1
+    assert f"{n_cases - n_multi} passed, 0 failed, 0 errors, {n_multi} skipped on a 1×1" in out
     root = ET.parse(junit).getroot()
     assert root.tag == "testsuite"
-    assert root.get("tests") == "24"
+    assert root.get("tests") == str(n_cases)
     assert root.get("failures") == "0"
-    assert root.get("skipped") == "3"
+    assert root.get("skipped") == str(n_multi)
     case = root.find("testcase[@name='framing.bad_crc']")
     assert case is not None
     clause = case.find("properties/property[@name='clause']")

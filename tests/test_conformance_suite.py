@@ -16,7 +16,13 @@ import pytest
 from firmware_proto.addresses import BROADCAST
 from firmware_proto.codec import Decoder, encode
 from firmware_proto.conformance.endpoint import SuiteOptions
-from firmware_proto.conformance.runner import Outcome, SuiteResult, run_suite_sync, select_cases
+from firmware_proto.conformance.runner import (
+    Outcome,
+    SuiteResult,
+    all_cases,
+    run_suite_sync,
+    select_cases,
+)
 from firmware_proto.header import Flags
 from firmware_proto.link import register_scheme
 from firmware_proto.link.registry import _registered
@@ -25,7 +31,12 @@ from sim.link_scheme import parse_sim_url
 from sim.virtual_array import VirtualArrayConfig, open_sim_array_link
 from tilenet.agent import AgentFaults
 
-MULTI_TILE = {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"}
+MULTI_TILE = {
+    "forwarding.farthest",
+    "forwarding.broadcast",
+    "forwarding.link_cut",
+    "forwarding.hop_limit",
+}
 
 
 def run(url: str, faults: AgentFaults | None = None) -> SuiteResult:
@@ -57,7 +68,7 @@ def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
 def test_healthy_4x4_passes_every_case() -> None:
     suite = run("sim://4x4")
     assert suite.shape == (4, 4)
-    assert len(suite.results) == 24
+    assert len(suite.results) == len(all_cases())  # one result per case, none lost
     assert not not_passed(suite)
     # The whole run fits the budget in simulated seconds (issue: ~60 s).
     assert suite.duration_s < 60.0

@@ -11,8 +11,10 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import enum
 import inspect
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ from typing import Any
 from firmware_proto.budget import link_budget
 from firmware_proto.codec import CRC_CHECK_VALUE, encode
 from firmware_proto.contract import LINK_LOCAL, REPLY, requests
+from firmware_proto.enums import Capability, Fault, NackCode
 from firmware_proto.examples import examples
 from firmware_proto.header import PROTOCOL_VERSION
 from firmware_proto.messages import CATALOGUE, SCHEMA_FINGERPRINT, SCHEMA_TAGS
@@ -87,7 +90,44 @@ def markdown() -> str:
     lines += ["| message | wire bytes | wire time (µs) | frames/s |", "|---|---|---|---|"]
     for b in link_budget():
         lines.append(f"| {b.name} | {b.wire_bytes} | {b.wire_time_us:.0f} | {b.frames_per_s:.0f} |")
+    lines += ["", "### 14.4 Bit values and codes", ""]
+    lines += codes_markdown()
     return "\n".join(lines) + "\n"
+
+
+def _member_docs(cls: type[enum.Enum]) -> dict[str, str]:
+    """``NAME = value  #: doc`` comments of an enum's source, by member name."""
+    pattern = re.compile(r"^\s+([A-Z_]+) = [^#]+#: (.*)$")
+    out: dict[str, str] = {}
+    for line in inspect.getsource(cls).splitlines():
+        match = pattern.match(line)
+        if match:
+            out[match.group(1)] = match.group(2).strip()
+    return out
+
+
+def codes_markdown() -> list[str]:
+    """Fault and Capability bit values and Nack codes (with their ``detail``), from
+    :mod:`firmware_proto.enums`, where each is declared once."""
+    lines: list[str] = []
+    for cls, what in (
+        (Fault, "StateReport.faults bits"),
+        (Capability, "Info.capabilities bits"),
+        (NackCode, "Nack.code values"),
+    ):
+        docs = _member_docs(cls)
+        lines += [f"{cls.__name__} ({what}):", "", "| value | name | meaning |", "|---|---|---|"]
+        for member in cls:
+            if member.value == 0 and cls is not NackCode:
+                continue
+            value = f"0x{member.value:02X}" if cls is not NackCode else str(member.value)
+            lines.append(f"| {value} | `{member.name}` | {docs.get(member.name, '–')} |")
+        lines.append("")
+    lines.append(
+        "Bits not listed MUST be sent 0 and ignored on receipt; a code not listed is "
+        "treated as INTERNAL."
+    )
+    return lines
 
 
 def _yes(flag: bool) -> str:
