@@ -81,7 +81,10 @@ def register(subparsers: Any) -> None:
         help="coordinate (and yaw, quarter turns) given to the USB tile (default 0,0,0)",
     )
     p.add_argument(
-        "--grid", type=grid_size, metavar="RxC", help="expected array size (sim:// URLs imply it)"
+        "--grid",
+        type=grid_size,
+        metavar="RxC",
+        help="optional: the array size expected, checked against what enumeration finds",
     )
     p.add_argument(
         "--time-scale",

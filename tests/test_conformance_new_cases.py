@@ -22,6 +22,7 @@ NEW_CASES = [
     "messages.canonical_encoding",
     "forwarding.hop_limit",
     "forwarding.no_route",
+    "motion.strain_limit",
 ]
 
 
@@ -43,7 +44,8 @@ def test_healthy_agent_passes_the_new_cases(url: str) -> None:
         NEW_CASES, key=[c.id for c in select_cases(NEW_CASES)].index
     )
     skipped = {r.case.id for r in suite.results if r.outcome is Outcome.SKIPPED}
-    assert skipped == ({"forwarding.hop_limit"} if url == "sim://1x1" else set())
+    multi = {"forwarding.hop_limit", "motion.strain_limit"}
+    assert skipped == (multi if url == "sim://1x1" else set())
     failed = {k: v for k, v in _not_passed(suite).items() if k not in skipped}
     assert not failed
 
@@ -57,6 +59,7 @@ def test_healthy_agent_passes_the_new_cases(url: str) -> None:
         ("forget_calibration", {"calibration.store"}),
         ("silent_bad_body", {"messages.bad_body"}),
         ("silent_route_drops", {"forwarding.hop_limit", "forwarding.no_route"}),
+        ("forget_neighbour_poses", {"motion.strain_limit"}),
     ],
 )
 def test_each_broken_agent_fails_its_new_case(fault: str, expected: set[str]) -> None:

@@ -36,6 +36,7 @@ MULTI_TILE = {
     "forwarding.broadcast",
     "forwarding.link_cut",
     "forwarding.hop_limit",
+    "motion.strain_limit",
 }
 
 
@@ -81,7 +82,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     options = SuiteOptions("sim://3x3", link_options={"yaws": yaws})
     cases = select_cases(["enumeration.*", "motion.set_pose", "forwarding.*", "stage_commit.*"])
     suite = run_suite_sync(options, cases)
-    assert len(suite.results) == 6
+    assert len(suite.results) == len(cases) == 8  # + forwarding.hop_limit, .no_route
     assert not not_passed(suite)
 
 
@@ -92,14 +93,30 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
         ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("sim://1x1", "replay_other_requests", {"reliability.duplicate"}),
-        ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),
+        # The echoed frames also reach the host as extra replies and extra route drops,
+        # which the hop-limit and no-route cases see.
+        (
+            "sim://1x2",
+            "forward_to_arrival_port",
+            {
+                "forwarding.farthest",
+                "forwarding.broadcast",
+                "forwarding.hop_limit",
+                "forwarding.no_route",
+            },
+        ),
         # On a grid with cycles the echoes also come back around the loop (each tile
         # echoes a frame once): the detour of link_cut shows them too, and only the
         # forwarding cases may fail (the stream case counts distinct frames).
         (
             "sim://2x2",
             "forward_to_arrival_port",
-            {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"},
+            {
+                "forwarding.farthest",
+                "forwarding.broadcast",
+                "forwarding.link_cut",
+                "forwarding.hop_limit",
+            },
         ),
     ],
 )

@@ -38,6 +38,7 @@ CLAUSES: dict[str, str] = {
     "state.stream": "§1.3",  # stream rate capped by the link budget; StreamState §7.1
     "messages.body": "§6.1",  # bad_body; the canonical msgpack set
     "motion.vibrate": "§7.2",
+    "motion.strain": "§7.2",  # the tile's edge-neighbour check; geometry §7.2.1
     "states.hold": "§8.1",
     "config.ranges": "§10",
     "calibration": "§10",

@@ -214,6 +214,7 @@ class AgentFaults:
     forget_calibration: bool = False
     silent_bad_body: bool = False
     silent_route_drops: bool = False
+    forget_neighbour_poses: bool = False
 
     @property
     def any(self) -> bool:
@@ -257,6 +258,8 @@ class AgentFaults:
             wrappers[m.SetConfig] = suite_faults.unchecked_config
         if self.forget_calibration:
             wrappers[m.SetCalibration] = suite_faults.acking_only
+        if self.forget_neighbour_poses:
+            wrappers[m.NeighbourPose] = suite_faults.forgetting_poses
         if not wrappers:
             return table
         wrapped = dict(table)

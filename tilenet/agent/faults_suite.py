@@ -12,6 +12,8 @@ flag                        what is wrapped, and the rule it breaks
 ``forget_calibration``      SetCalibration acks without storing
 ``silent_bad_body``         the port decoder drops ``bad_body`` frames: no Nack
 ``silent_route_drops``      port I/O swallows NO_ROUTE / HOP_LIMIT Nacks (still counted)
+``forget_neighbour_poses``  the NeighbourPose handler, then its pose is forgotten: the
+                            strain check never sees a neighbour
 ==========================  ==========================================================
 """
 
@@ -30,6 +32,7 @@ __all__ = [
     "BadBodyBlindDecoder",
     "SilentDropNetwork",
     "acking_only",
+    "forgetting_poses",
     "unchecked_config",
 ]
 
@@ -43,6 +46,17 @@ def acking_only(handler: Handler) -> Handler:
         return None
 
     handle.__doc__ = f"{handler.__name__}, broken: does nothing"
+    return handle
+
+
+def forgetting_poses(handler: Handler) -> Handler:
+    """forget_neighbour_poses: NeighbourPose handled (addresses, Assign), pose dropped."""
+
+    def handle(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+        reply = handler(ctx, msg, ps, now)
+        ctx.st.neighbours.entries.pop(ctx.st.port_dir[ps.port], None)
+        return reply
+
     return handle
 
 

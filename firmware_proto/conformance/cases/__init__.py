@@ -19,6 +19,7 @@ from firmware_proto.conformance.cases import (  # noqa: F401  (registration by i
     reliability,
     routing,
     settings,
+    strain,
     streaming,
     watchdog,
 )
