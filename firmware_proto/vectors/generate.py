@@ -121,7 +121,8 @@ def codes_markdown() -> list[str]:
             if member.value == 0 and cls is not NackCode:
                 continue
             value = f"0x{member.value:02X}" if cls is not NackCode else str(member.value)
-            lines.append(f"| {value} | `{member.name}` | {docs.get(member.name, '–')} |")
+            name = str(member.name)
+            lines.append(f"| {value} | `{name}` | {docs.get(name, '–')} |")
         lines.append("")
     lines.append(
         "Bits not listed MUST be sent 0 and ignored on receipt; a code not listed is "
