@@ -49,7 +49,7 @@ def test_passing_run_prints_a_line_per_case_and_writes_junit(
     assert bad_crc.startswith("PASS")
     assert "§" in bad_crc
     n_multi = sum(c.multi_tile for c in all_cases())
-    assert n_multi == 5
+    assert n_multi == 6
     assert sum(line.startswith("SKIP") for line in lines) == n_multi  # multi-tile cases on 1×1
     assert f"{n_cases - n_multi} passed, 0 failed, 0 errors, {n_multi} skipped on a 1×1" in out
     root = ET.parse(junit).getroot()

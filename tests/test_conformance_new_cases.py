@@ -23,6 +23,7 @@ NEW_CASES = [
     "forwarding.hop_limit",
     "forwarding.no_route",
     "motion.strain_limit",
+    "forwarding.look_ahead",
 ]
 
 
@@ -37,15 +38,20 @@ def _not_passed(suite: SuiteResult) -> dict[str, str]:
     return {r.case.id: r.message for r in suite.results if r.outcome is not Outcome.PASSED}
 
 
-@pytest.mark.parametrize("url", ["sim://1x1", "sim://2x2"])
-def test_healthy_agent_passes_the_new_cases(url: str) -> None:
+_MULTI = {"forwarding.hop_limit", "motion.strain_limit", "forwarding.look_ahead"}
+
+
+@pytest.mark.parametrize(
+    ("url", "skips"),
+    [("sim://1x1", _MULTI), ("sim://2x2", {"forwarding.look_ahead"}), ("sim://2x3", set())],
+)
+def test_healthy_agent_passes_the_new_cases(url: str, skips: set[str]) -> None:
     suite = _run(url)
     assert [r.case.id for r in suite.results] == sorted(
         NEW_CASES, key=[c.id for c in select_cases(NEW_CASES)].index
     )
     skipped = {r.case.id for r in suite.results if r.outcome is Outcome.SKIPPED}
-    multi = {"forwarding.hop_limit", "motion.strain_limit"}
-    assert skipped == (multi if url == "sim://1x1" else set())
+    assert skipped == skips
     failed = {k: v for k, v in _not_passed(suite).items() if k not in skipped}
     assert not failed
 
@@ -63,8 +69,20 @@ def test_healthy_agent_passes_the_new_cases(url: str) -> None:
     ],
 )
 def test_each_broken_agent_fails_its_new_case(fault: str, expected: set[str]) -> None:
-    suite = _run("sim://2x2", AgentFaults(**{fault: True}))
+    suite = _run("sim://2x3", AgentFaults(**{fault: True}))
     failed = {r.case.id for r in suite.results if r.outcome is Outcome.FAILED}
     assert failed == expected, _not_passed(suite)
     errors = {r.case.id for r in suite.results if r.outcome is Outcome.ERROR}
     assert not errors, _not_passed(suite)
+
+
+def test_an_agent_without_look_ahead_fails_the_look_ahead_case() -> None:
+    """Alone: without LinkState the far end of the cut link stays unreachable after the
+    case (X-first routes into the re-enabled near end, the far end still refuses), so
+    the clean-up fails too and would error every later case."""
+    config = VirtualArrayConfig(all_faults=AgentFaults(ignore_link_state=True))
+    options = SuiteOptions("sim://2x3", link_options={"config": config})
+    suite = run_suite_sync(options, select_cases(["forwarding.look_ahead"]))
+    (result,) = suite.results
+    assert result.outcome is Outcome.FAILED, result.message
+    assert "ReplyTimeout: no reply to Ping" in result.message  # the dead end

@@ -37,6 +37,7 @@ MULTI_TILE = {
     "forwarding.link_cut",
     "forwarding.hop_limit",
     "motion.strain_limit",
+    "forwarding.look_ahead",
 }
 
 

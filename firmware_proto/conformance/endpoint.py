@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import re
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
@@ -51,6 +52,9 @@ __all__ = [
 COUNT_RAD: float = 2 * math.pi / ENCODER_COUNTS
 #: The neutral pose (δ rad, φ rad, r mm), array frame: docs/protocol.md States.
 NEUTRAL: tuple[float, float, float] = (0.0, 0.0, 90.0)
+
+#: Least first reply timeout of the set-up's requests, s (not judged; see Endpoint.prepare).
+SETUP_MIN_TIMEOUT_S = 0.25
 
 #: Joint tolerance of "at its target": 2 encoder counts, rad.
 REST_TOL_RAD: float = 2 * COUNT_RAD
@@ -328,7 +332,22 @@ class Endpoint:
         rate for the real array size (§1.3), and discover again (the same tiles);
         then every tile is restored as after a case (Resume, StreamState(0),
         neutral pose, at rest). Raises EndpointSetupError if any step fails.
+        Set-up is not judged: its requests wait at least SETUP_MIN_TIMEOUT_S for
+        each reply (a loaded host, a slow USB stack), the cases the suite's policy.
         """
+        core = self.session.core
+        judged, core.retry = (
+            core.retry,
+            dataclasses.replace(
+                core.retry, min_timeout_s=max(core.retry.min_timeout_s, SETUP_MIN_TIMEOUT_S)
+            ),
+        )
+        try:
+            return await self._prepare()
+        finally:
+            core.retry = judged
+
+    async def _prepare(self) -> Topology:
         self.shape = None
         await self.session.broadcast(m.Resume())
         found = await self._enumerate_and_discover()
@@ -356,6 +375,20 @@ class Endpoint:
         self.setup_reporters = unsolicited_reporters(seen)
         return topology
 
+    async def _re_enable(self, tile: int, port: int) -> bool:
+        """LinkDisable(port, disabled=False) to ``tile``: False if ``tile`` did not answer
+        (no reply, or a forwarder's NO_ROUTE / HOP_LIMIT: it may or may not have got it;
+        re-enabling twice is harmless)."""
+        try:
+            await self.session.command(m.LinkDisable(port, disabled=False), dst=tile)
+        except ReplyTimeout:
+            return False
+        except Nacked as exc:
+            if exc.reply.src == tile or exc.code not in _FORWARDER_CODES:
+                raise
+            return False
+        return True
+
     async def restore(self) -> None:
         """Undo what the last case did: links, latches, motion; re-enumerate if asked."""
         session = self.session
@@ -365,16 +398,16 @@ class Endpoint:
         # link whose near end is still disabled. A forwarder may also refuse it
         # NO_ROUTE while the destination gets it anyway (an endpoint that sends frames
         # back where they came from does that). Re-enabling is judged below, by link_up.
+        # One its tile did not answer may not have arrived (its route crossed a link
+        # still cut): it is sent once more after the others, over the links they
+        # re-enabled.
         order = sorted(disabled, key=lambda tp: -manhattan(self.root, tp[0]))
-        for i, (tile, port) in enumerate(order):
-            try:
-                await session.command(m.LinkDisable(port, disabled=False), dst=tile)
-            except ReplyTimeout:
-                if i == len(order) - 1:
-                    raise
-            except Nacked as exc:
-                if exc.reply.src == tile or exc.code not in _FORWARDER_CODES:
-                    raise
+        unanswered = [tp for tp in order if not await self._re_enable(*tp)]
+        for tile, port in unanswered:
+            if not await self._re_enable(tile, port):
+                raise EndpointSetupError(
+                    f"LinkDisable(port {port}, disabled=False) to 0x{tile:04x} never answered"
+                )
         for tile, port in disabled:
             await self._wait_link_up(tile, port)
         dirty, self._dirty = sorted(self._dirty), set()

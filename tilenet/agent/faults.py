@@ -215,6 +215,7 @@ class AgentFaults:
     silent_bad_body: bool = False
     silent_route_drops: bool = False
     forget_neighbour_poses: bool = False
+    ignore_link_state: bool = False
 
     @property
     def any(self) -> bool:
@@ -258,6 +259,8 @@ class AgentFaults:
             wrappers[m.SetConfig] = suite_faults.unchecked_config
         if self.forget_calibration:
             wrappers[m.SetCalibration] = suite_faults.acking_only
+        if self.ignore_link_state:
+            wrappers[m.LinkState] = suite_faults.acking_only
         if self.forget_neighbour_poses:
             wrappers[m.NeighbourPose] = suite_faults.forgetting_poses
         if not wrappers:

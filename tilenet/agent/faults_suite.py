@@ -14,6 +14,7 @@ flag                        what is wrapped, and the rule it breaks
 ``silent_route_drops``      port I/O swallows NO_ROUTE / HOP_LIMIT Nacks (still counted)
 ``forget_neighbour_poses``  the NeighbourPose handler, then its pose is forgotten: the
                             strain check never sees a neighbour
+``ignore_link_state``       the LinkState handler does nothing: routing has no look-ahead
 ==========================  ==========================================================
 """
 

@@ -15,6 +15,7 @@ from firmware_proto.conformance.cases import (  # noqa: F401  (registration by i
     enumeration,
     framing,
     identity,
+    look_ahead,
     motion,
     reliability,
     routing,

@@ -22,21 +22,30 @@ async def _route_drops(ep: Endpoint) -> dict[int, int]:
     return {t: (await ep.state(t)).route_drops for t in ep.tiles}
 
 
-async def _ping(ep: Endpoint, dst: int, hop_limit: int, nonce: int) -> m.Message:
-    """A Ping with ACK_REQUESTED and ``hop_limit``; the reply frame (Pong or a Nack)."""
+async def _ping(ep: Endpoint, dst: int, hop_limit: int, nonce: int) -> tuple[m.Message, int]:
+    """A Ping with ACK_REQUESTED and ``hop_limit``: the reply frame (Pong or a Nack) and
+    how many copies were sent (retransmissions on a slow link each get dropped too)."""
     request = ep.session.make(m.Ping(nonce), dst=dst, flags=Flags.ACK_REQUESTED)
-    return await ep.session.exchange(dataclasses.replace(request, hop_limit=hop_limit))
+    before = ep.session.stats.retransmissions
+    reply = await ep.session.exchange(dataclasses.replace(request, hop_limit=hop_limit))
+    return reply, 1 + ep.session.stats.retransmissions - before
 
 
 def _require_counted(
-    before: dict[int, int], after: dict[int, int], nacker: int, rule: str, what: str
+    before: dict[int, int],
+    after: dict[int, int],
+    nacker: int,
+    sends: int,
+    rule: str,
+    what: str,
 ) -> None:
     grew = {t: after[t] - before[t] for t in before if after[t] != before[t]}
+    ok = set(grew) == {nacker} and 1 <= grew[nacker] <= sends
     require(
-        grew == {nacker: 1},
+        ok,
         rule,
-        f"StateReport.route_drops growth after {what}",
-        expected=f"+1 on the nacking tile {tile_coord(nacker)} only",
+        f"StateReport.route_drops growth after {what} ({sends} cop{'y' if sends == 1 else 'ies'})",
+        expected=f"+1..{sends} on the nacking tile {tile_coord(nacker)} only",
         got={tile_coord(t): d for t, d in grew.items()} or "no growth",
     )
 
@@ -51,7 +60,7 @@ async def hop_limit(ep: Endpoint) -> None:
     rule = clause("forwarding.drops")
     far = ep.topology.farthest
     distance = manhattan(ep.root, far)
-    reached = await _ping(ep, far, distance, 0x4090_0001)
+    reached, _ = await _ping(ep, far, distance, 0x4090_0001)
     require(
         isinstance(reached.body, m.Pong) and reached.src == far,
         rule,
@@ -60,7 +69,7 @@ async def hop_limit(ep: Endpoint) -> None:
         got=f"{reached.body!r} from {tile_coord(reached.src)}",
     )
     before = await _route_drops(ep)
-    reply = await _ping(ep, far, distance - 1, 0x4090_0002)
+    reply, sends = await _ping(ep, far, distance - 1, 0x4090_0002)
     body = reply.body
     require(
         isinstance(body, m.Nack) and body.code == NackCode.HOP_LIMIT and body.detail == far,
@@ -76,7 +85,8 @@ async def hop_limit(ep: Endpoint) -> None:
         expected=distance - 1,
         got=manhattan(ep.root, reply.src),
     )
-    _require_counted(before, await _route_drops(ep), reply.src, rule, "the HOP_LIMIT drop")
+    after = await _route_drops(ep)
+    _require_counted(before, after, reply.src, sends, rule, "the HOP_LIMIT drop")
 
 
 @case(
@@ -89,7 +99,7 @@ async def no_route(ep: Endpoint) -> None:
     rows, cols = ep.topology.shape
     absent = tile_address(min(rows + 2, 254), min(cols + 2, 254))
     before = await _route_drops(ep)
-    reply = await _ping(ep, absent, _ABSENT_HOP_LIMIT, 0x4090_0003)
+    reply, sends = await _ping(ep, absent, _ABSENT_HOP_LIMIT, 0x4090_0003)
     body = reply.body
     require(
         isinstance(body, m.Nack)
@@ -107,4 +117,5 @@ async def no_route(ep: Endpoint) -> None:
         expected="a tile of the array",
         got=f"0x{reply.src:04x}",
     )
-    _require_counted(before, await _route_drops(ep), reply.src, rule, "the undeliverable Ping")
+    after = await _route_drops(ep)
+    _require_counted(before, after, reply.src, sends, rule, "the undeliverable Ping")
