@@ -40,10 +40,20 @@ async def heartbeat_loss(ep: Endpoint) -> None:
     for tile in tiles:
         ep.touched(tile)
     # Fed: the watchdog must not trip while heartbeats arrive every timeout/4. They are
-    # broadcast, as §8.2 advises, so every tile is fed at once whatever the array size.
-    await _beats(ep, 8, timeout / 4)
-    for tile in tiles:
-        s = await ep.state(tile)
+    # broadcast, as §8.2 advises, so every tile is fed at once whatever the array size;
+    # they keep coming while every tile is asked (on a slow link, asking 16 tiles takes
+    # longer than the timeout).
+    fed: dict[int, m.StateReport] = {}
+    async with asyncio.TaskGroup() as tg:
+        beating = tg.create_task(ep.session.keep_alive(timeout / 4))
+        try:
+            await asyncio.sleep(2 * timeout)
+            for tile in tiles:
+                fed[tile] = await ep.state(tile)
+        finally:
+            beating.cancel()  # (judged below: a failure inside the group would be wrapped)
+    await asyncio.sleep(timeout / 8)  # mid-way to the next beat, as a host that stops
+    for tile, s in fed.items():
         require(
             not _latched(s) and s.mode != TileMode.SAFE_HOLD,
             rule,
