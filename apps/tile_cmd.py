@@ -41,6 +41,7 @@ Actions:
   ping [--count N]     round-trip time of each Ping (ms) and the hop count
   pose DELTA PHI R     move to (δ rad, φ rad, r mm) in the array frame; prints the
                        pose taken (φ lowered with --saturate); --wait until it stops
+  identify             blink the tile's LED (--seconds S, 0 stops; --all: every tile)
   hold                 safe hold at the measured angles
   stop                 decelerate and hold
   vibrate              oscillate r (--amplitude MM, --frequency HZ; amplitude 0 stops)
@@ -134,6 +135,14 @@ def register(subparsers: Any) -> None:
     pose.add_argument("r", type=wire_value(msgs.SetPose, "r", what="r"), help="r, mm")
     pose.add_argument("--saturate", action="store_true", help="lower φ instead of refusing")
     pose.add_argument("--wait", action="store_true", help="wait until the move ends")
+    ident = actions.add_parser("identify", help="blink the tile's LED so you can find it")
+    ident.add_argument(
+        "--seconds",
+        type=wire_value(msgs.Identify, "seconds", what="seconds"),
+        default=5.0,
+        help="how long, s, 0..600 (default 5; 0 stops)",
+    )
+    ident.add_argument("--all", action="store_true", help="every tile (broadcast)")
     actions.add_parser("hold", help="safe hold at the measured angles")
     actions.add_parser("stop", help="decelerate at acc_max and hold")
     vib = actions.add_parser("vibrate", help="oscillate r (amplitude 0 stops)")
@@ -267,13 +276,22 @@ _SIMPLE: dict[str, Callable[[TileIndex, argparse.Namespace], TileRequest[Ack]]] 
     "resume": lambda tile, _: rq.resume(tile),
     "estop": lambda tile, _: rq.estop(tile),
     "vibrate": lambda tile, args: rq.vibrate(tile, args.amplitude, args.frequency),
+    "identify": lambda tile, args: rq.identify(tile, args.seconds),
+}
+
+_BROADCAST_NOTE = {
+    "estop": "emergency stop broadcast to every tile (not acknowledged)",
+    "identify": "identify broadcast to every tile (not acknowledged)",
 }
 
 
 async def _simple(client: ArrayClient, tile: TileIndex, args: argparse.Namespace) -> int:
-    if args.action == "estop" and args.all:
-        await client.estop(None)
-        print("emergency stop broadcast to every tile (not acknowledged)")
+    if args.action in _BROADCAST_NOTE and args.all:
+        if args.action == "estop":
+            await client.estop(None)
+        else:
+            await client.identify(None, args.seconds)
+        print(_BROADCAST_NOTE[args.action])
         return 0
     await client.request(_SIMPLE[args.action](tile, args))
     print(f"{args.action}: acknowledged by {tile}")
@@ -349,6 +367,7 @@ ACTIONS = {
     "hold": _simple,
     "stop": _simple,
     "vibrate": _simple,
+    "identify": _simple,
     "estop": _simple,
     "resume": _simple,
     "state": _state,

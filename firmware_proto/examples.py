@@ -52,6 +52,7 @@ _EXAMPLES: tuple[m.Message, ...] = (
         flags=_RSP,
     ),
     m.Message(m.LinkState((True, True, False, True)), seq=24, src=_T12, dst=LOCAL, hop_limit=0),
+    m.Message(m.Identify(30.0), seq=25, src=HOST, dst=_T12, flags=_REQ),
     m.Message(
         m.SetPose(math.pi / 2, math.pi / 12, 90.0, True), seq=6, src=HOST, dst=_T12, flags=_REQ
     ),

@@ -26,6 +26,7 @@ TABLE: dict[type[m.Body], tuple[type[m.Body] | None, bool, bool, bool, bool]] = 
     m.GetInfo: (m.Info, True, False, True, False),
     m.SetPose: (m.PoseTaken, False, True, True, False),
     m.SetJointAngles: (None, False, True, True, False),
+    m.Identify: (None, False, False, True, True),
     m.Hold: (None, False, False, True, True),
     m.Vibrate: (None, False, True, True, False),
     m.StagePose: (m.PoseTaken, False, True, True, False),
@@ -76,6 +77,7 @@ def test_the_declared_contract_is_the_spec_table() -> None:
         elif cls not in TABLE:
             assert cls.CONTRACT == c.REPLY, cls.__name__
     assert {cls.__name__ for cls in c.broadcasts()} == {
+        "Identify",
         "Hold",
         "Commit",
         "Stop",

@@ -21,6 +21,7 @@ CLAUSES: dict[str, str] = {
     "header.schema": "§4.3",
     "messages.info": "§4.3",  # fingerprint in Info; §7.4.3 host checks it
     "messages.ping": "§7.1",
+    "messages.identify": "§7.1",  # any mode, latched included; nothing moves
     "messages.answers": "§7.1",  # the flag rule: who is answered with what
     "motion.set_pose": "§7.2",
     "motion.trajectory": "§7.2",  # VEL_MAX/ACC_MAX, legs arrive together

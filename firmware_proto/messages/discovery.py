@@ -1,4 +1,4 @@
-"""Discovery, identity and links: enumeration, neighbours, Ping, Info, link state.
+"""Discovery, identity and links: enumeration, neighbours, Ping, Info, Identify, link state.
 
 Classes that a request names as its reply come before it.
 """
@@ -10,7 +10,7 @@ from typing import Annotated
 
 from firmware_proto.addresses import MAX_COORD, Port
 from firmware_proto.enums import Capability
-from firmware_proto.fields import Bool, Boolx, Bytes, Enum, Str, UInt, UIntx
+from firmware_proto.fields import F32, Bool, Boolx, Bytes, Enum, Str, UInt, UIntx
 from firmware_proto.messages.body import LINK_LOCAL, REPLY, Body, register, request
 from firmware_proto.messages.common import GridCols, GridRows, RequestHops
 
@@ -19,6 +19,7 @@ __all__ = [
     "Enumerate",
     "GetInfo",
     "GetNeighbours",
+    "Identify",
     "Info",
     "LinkDisable",
     "LinkState",
@@ -174,6 +175,23 @@ class LinkState(Body):
     CONTRACT = LINK_LOCAL
 
     up: Annotated[tuple[bool, ...], Boolx(4, "link usable, per array direction N,E,S,W")]
+
+
+@register(0x0A)
+@dataclass(frozen=True, slots=True)
+class Identify(Body):
+    """Make the tile findable on the bench: blink its indicator for ``seconds``.
+
+    The tile blinks its status LED (the Teensy's on-board LED) at 2 Hz until
+    ``seconds`` after reception, then returns it to its previous meaning; a new
+    Identify restarts the interval and ``seconds`` 0 stops it. Nothing moves, so it
+    is answered in every mode, latched included (a latched tile is the one a person
+    most needs to find), and a broadcast lights the whole array.
+    """
+
+    CONTRACT = request(broadcast=True)
+
+    seconds: Annotated[float, F32(0.0, 600.0, "s", "how long to blink; 0 stops")] = 5.0
 
 
 @register(0x38)

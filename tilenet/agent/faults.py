@@ -25,6 +25,8 @@ flag                       what is wrapped, and the rule it breaks
 ``never_latch_heartbeat``  the Heartbeat entry of the handler table
                            (:func:`never_latching`): heartbeat loss still puts the tile
                            in safe hold, but the next heartbeat clears the latch
+``refuse_identify_when_latched``  the Identify entry (:func:`identify_latching`):
+                           Identify is treated as motion, refused LATCHED while latched
 =========================  ===========================================================
 
 :class:`AgentFaults` builds each part for the agent (a conforming part when its
@@ -44,10 +46,12 @@ from firmware_proto.addresses import Port
 from firmware_proto.cobs import cobs_decode, cobs_encode
 from firmware_proto.codec import MIN_DECODED_BYTES, Decoder, decode_frame
 from firmware_proto.dedup import DedupCache
+from firmware_proto.enums import NackCode
 from firmware_proto.errors import CobsError, CrcError, ProtocolError
 from firmware_proto.header import Header
 from firmware_proto.messages import Message
 from tilenet.agent.context import AgentContext, Handler, Reply
+from tilenet.agent.errors import Refused
 from tilenet.agent.network import Network
 from tilenet.agent.ports import PortState
 from tilenet.agent.receive import deliver
@@ -188,6 +192,17 @@ def never_latching(handler: Handler) -> Handler:
     return handle
 
 
+def identify_latching(handler: Handler) -> Handler:
+    """refuse_identify_when_latched: Identify treated as motion (refused while latched)."""
+
+    def handle(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+        if ctx.st.latched:
+            raise Refused(NackCode.LATCHED, 0, "a latch is set; send Resume")
+        return handler(ctx, msg, ps, now)
+
+    return handle
+
+
 # --------------------------------------------------------------------------- the selection
 
 
@@ -203,6 +218,7 @@ class AgentFaults:
     replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
+    refuse_identify_when_latched: bool = False
 
     @property
     def any(self) -> bool:
@@ -213,6 +229,7 @@ class AgentFaults:
             or self.replay_other_requests
             or self.forward_to_arrival_port
             or self.never_latch_heartbeat
+            or self.refuse_identify_when_latched
         )
 
     def decoder(self, counters: AgentCounters) -> Decoder:
@@ -237,10 +254,13 @@ class AgentFaults:
 
     def handlers(self, table: Mapping[type[m.Body], Handler]) -> Mapping[type[m.Body], Handler]:
         """The handler table."""
-        if not self.never_latch_heartbeat:
+        if not (self.never_latch_heartbeat or self.refuse_identify_when_latched):
             return table
         wrapped = dict(table)
-        wrapped[m.Heartbeat] = never_latching(table[m.Heartbeat])
+        if self.never_latch_heartbeat:
+            wrapped[m.Heartbeat] = never_latching(table[m.Heartbeat])
+        if self.refuse_identify_when_latched:
+            wrapped[m.Identify] = identify_latching(table[m.Identify])
         return MappingProxyType(wrapped)
 
 

@@ -150,6 +150,13 @@ class AgentState:
     #: Loop time the last accepted Commit was received.
     last_commit_rx: float | None = None
     counters: AgentCounters = field(default_factory=AgentCounters)
+    # -- indicator
+    #: Loop time, s, until which the status LED blinks for Identify (−inf: not blinking).
+    identify_until: float = -math.inf
+
+    def identifying(self, now: float) -> bool:
+        """The indicator is blinking for an Identify at loop time ``now`` (s)."""
+        return now < self.identify_until
 
     @classmethod
     def create(

@@ -31,6 +31,7 @@ HANDLERS: Mapping[type[m.Body], Handler] = MappingProxyType(
         m.GetNeighbours: enumeration.handle_get_neighbours,
         m.Ping: queries.handle_ping,
         m.GetInfo: queries.handle_get_info,
+        m.Identify: queries.handle_identify,
         m.LinkState: neighbours.handle_link_state,
         m.SetPose: motion.handle_set_pose,
         m.SetJointAngles: motion.handle_set_joint_angles,

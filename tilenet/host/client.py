@@ -475,6 +475,13 @@ class ArrayClient:
             return await self.session.broadcast(m.EmergencyStop())
         return await self.request(rq.estop(tile))
 
+    async def identify(self, tile: TileIndex | None, seconds: float = 5.0) -> m.Ack | m.Message:
+        """Blink one tile's indicator for ``seconds`` (0 stops), or every tile's when ``tile`` is
+        None (a broadcast: not acknowledged)."""
+        if tile is None:
+            return await self.session.broadcast(m.Identify(seconds))
+        return await self.request(rq.identify(tile, seconds))
+
     async def resume(self, tile: TileIndex) -> m.Ack:
         """Clear the emergency-stop and watchdog latches."""
         return await self.request(rq.resume(tile))

@@ -38,6 +38,7 @@ __all__ = [
     "estop",
     "get_config",
     "hold",
+    "identify",
     "info",
     "neighbours",
     "ping",
@@ -124,6 +125,11 @@ def set_joint_angles(tile: TileIndex, theta: tuple[float, float, float]) -> Tile
 def hold(tile: TileIndex) -> TileRequest[m.Ack]:
     """Safe hold: hold the measured angles (not latched)."""
     return TileRequest(tile, m.Hold(), m.Ack)
+
+
+def identify(tile: TileIndex, seconds: float) -> TileRequest[m.Ack]:
+    """Blink the tile's indicator for ``seconds`` (0 stops it), so a person finds it."""
+    return TileRequest(tile, m.Identify(seconds), m.Ack)
 
 
 def stop(tile: TileIndex) -> TileRequest[m.Ack]:

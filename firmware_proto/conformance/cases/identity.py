@@ -1,4 +1,4 @@
-"""Ping, Info and the schema fingerprint; frames of another version, schema or type."""
+"""Ping, Info, Identify and the schema fingerprint; frames of another version, schema or type."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
 from firmware_proto.conformance.expect import expect_frame_nack, require_nack
 from firmware_proto.conformance.frames import header_for, raw_frame, unknown_type_id
+from firmware_proto.contract import request_flags
 from firmware_proto.enums import NackCode
 from firmware_proto.header import PROTOCOL_VERSION
 from firmware_proto.messages import SCHEMA_FINGERPRINT
@@ -133,3 +134,39 @@ async def unknown_type(ep: Endpoint) -> None:
         what=f"reply to type 0x{type_id:02x}",
     )
     require_nack(nack, rule, NackCode.UNKNOWN_TYPE, detail=type_id, detail_what="the type id")
+
+
+@case(
+    "messages.identify",
+    clause=clause("messages.identify"),
+    title="Identify is acknowledged in every mode, latched included, and moves nothing",
+)
+async def identify(ep: Endpoint) -> None:
+    rule = clause("messages.identify")
+    tile = ep.root
+    before = await ep.settle(tile)
+    await ep.command(tile, m.EmergencyStop())
+    ep.touched(tile)
+    try:
+        body = m.Identify(2.0)
+        reply = await ep.session.exchange(
+            ep.session.make(body, dst=tile, flags=request_flags(body))
+        )
+        require(
+            isinstance(reply.body, m.Ack),
+            rule,
+            f"reply to Identify sent to latched tile 0x{tile:04x}",
+            expected="Ack (Identify is not a motion request: no latch refuses it)",
+            got=reply.body,
+        )
+        after = await ep.state(tile)
+        require(
+            after.joint_target == before.joint_target and not after.moving,
+            rule,
+            f"tile 0x{tile:04x} joint target after Identify",
+            expected=f"unchanged {before.joint_target}, not moving",
+            got=f"{after.joint_target}, moving {after.moving}",
+        )
+    finally:
+        await ep.command(tile, m.Identify(0.0))
+        await ep.command(tile, m.Resume())

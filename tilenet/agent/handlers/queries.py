@@ -1,9 +1,13 @@
-"""Simple requests: Ping, GetInfo, GetState, StreamState and Heartbeat.
+"""Simple requests: Ping, GetInfo, Identify, GetState, StreamState and Heartbeat.
 
 Handlers of :data:`tilenet.agent.table.HANDLERS` (``handle(ctx, msg, port, now) -> Reply``).
 """
 
 from __future__ import annotations
+
+import math
+
+import structlog
 
 from firmware_proto import messages as m
 from firmware_proto.header import PROTOCOL_VERSION
@@ -16,9 +20,12 @@ __all__ = [
     "handle_get_info",
     "handle_get_state",
     "handle_heartbeat",
+    "handle_identify",
     "handle_ping",
     "handle_stream_state",
 ]
+
+_log = structlog.get_logger("tilenet.agent")
 
 
 def handle_ping(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
@@ -36,6 +43,15 @@ def handle_get_info(ctx: AgentContext, msg: Message, ps: PortState, now: float) 
         unique_id=st.unique_id,
         capabilities=st.config.capabilities,
     )
+
+
+def handle_identify(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+    """Blink the indicator until ``now + seconds`` (0 stops it); any mode, nothing moves."""
+    b = msg.body
+    assert isinstance(b, m.Identify)
+    ctx.st.identify_until = now + b.seconds if b.seconds > 0.0 else -math.inf
+    _log.info("identify", tile=ctx.st.name, seconds=b.seconds, t=now)
+    return None
 
 
 def handle_get_state(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
