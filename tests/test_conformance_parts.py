@@ -57,6 +57,18 @@ REQUIRED = {
     "forwarding.broadcast",
     "forwarding.link_cut",
     "state.stream",
+    "messages.identify",
+    # issue 9: every area the independent implementation found untested
+    "messages.bad_body",
+    "messages.canonical_encoding",
+    "states.hold",
+    "motion.vibrate",
+    "config.ranges",
+    "calibration.store",
+    "forwarding.hop_limit",
+    "forwarding.no_route",
+    "forwarding.look_ahead",
+    "motion.strain_limit",
 }
 
 
@@ -73,6 +85,9 @@ def test_every_required_case_exists_once_with_a_clause_and_bound() -> None:
         "forwarding.farthest",
         "forwarding.broadcast",
         "forwarding.link_cut",
+        "forwarding.hop_limit",
+        "forwarding.look_ahead",
+        "motion.strain_limit",
     }
     assert ids[-1] == "states.heartbeat_loss"  # runs last (see cases/__init__.py)
 
@@ -83,6 +98,9 @@ def test_select_cases_by_glob_and_substring() -> None:
         "forwarding.farthest",
         "forwarding.broadcast",
         "forwarding.link_cut",
+        "forwarding.hop_limit",
+        "forwarding.no_route",
+        "forwarding.look_ahead",
     }
     assert select_cases(["no-such-case"]) == []
 

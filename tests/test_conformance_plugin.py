@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from firmware_proto.conformance.runner import all_cases
+
 CONFTEST_CRC_BLIND = """
 from typing import Any
 from firmware_proto.link import Link, register_scheme
@@ -70,7 +72,13 @@ def test_plugin_runs_the_cases_against_sim(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
     assert "tile conformance: sim://1x1 in virtual time" in done.stdout
     assert "tile-conformance::framing.bad_crc PASSED" in done.stdout
-    assert "5 passed, 3 skipped, 16 deselected" in done.stdout
+    chosen = [c for c in all_cases() if "framing" in c.id or "forwarding" in c.id]
+    skipped = sum(c.multi_tile for c in chosen)  # on a 1×1
+    assert (len(chosen), skipped) == (11, 5)  # 5 framing, 6 forwarding (5 multi-tile)
+    deselected = len(all_cases()) - len(chosen)
+    assert f"{len(chosen) - skipped} passed, {skipped} skipped, {deselected} deselected" in (
+        done.stdout
+    )
 
 
 def test_plugin_reports_a_failing_case_with_its_clause(tmp_path: Path) -> None:

@@ -83,7 +83,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     options = SuiteOptions("sim://3x3", link_options={"yaws": yaws})
     cases = select_cases(["enumeration.*", "motion.set_pose", "forwarding.*", "stage_commit.*"])
     suite = run_suite_sync(options, cases)
-    assert len(suite.results) == len(cases) == 8  # + forwarding.hop_limit, .no_route
+    assert len(suite.results) == len(cases) == 9  # + forwarding.hop_limit, .no_route, .look_ahead
     assert not not_passed(suite)
 
 
