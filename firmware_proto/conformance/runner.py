@@ -204,11 +204,19 @@ def run_suite_sync(
 ) -> SuiteResult:
     """:func:`run_suite` on a loop of its own, chosen by :func:`new_event_loop`."""
     loop = new_event_loop(options)
+    task = loop.create_task(run_suite(options, cases, on_result=on_result))
     try:
-        suite = loop.run_until_complete(run_suite(options, cases, on_result=on_result))
+        suite = loop.run_until_complete(task)
         suite.virtual_time = not options.realtime
         return suite
     finally:
+        # Interrupted (KeyboardInterrupt out of the loop): cancel the suite and let it
+        # unwind — its endpoint closes its link — before the loop closes, so no
+        # half-run task or async generator is left behind.
+        if not task.done():
+            task.cancel()
+            with contextlib.suppress(BaseException):
+                loop.run_until_complete(task)
         loop.run_until_complete(loop.shutdown_asyncgens())
         loop.close()
 
