@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
 
-.PHONY: demo test test-slow lint typecheck bench vectors clean
+.PHONY: demo test test-slow lint typecheck bench vectors clean firmware firmware-test firmware-arm
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -36,6 +36,18 @@ bench: $(STAMP)
 
 vectors: $(STAMP)
 	$(BIN)/python -m firmware_proto.vectors.generate --update-doc docs/protocol.md
+
+# The C tile core (firmware/): host tools and the array program, its C unit tests, and the
+# Cortex-M7 cross-build (needs Debian's gcc-arm-none-eabi). The Python tests in
+# tests/test_firmware_*.py build what they need and skip when no C compiler is present.
+firmware:
+	$(MAKE) -C firmware all
+
+firmware-test: firmware
+	$(MAKE) -C firmware test
+
+firmware-arm:
+	$(MAKE) -C firmware arm
 
 clean:
 	rm -rf $(VENV) $(OUT) build *.egg-info

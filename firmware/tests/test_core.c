@@ -1,0 +1,150 @@
+/* C unit tests of the tile core's pieces that need no Python reference.
+ * Prints one line per failed check and a closing "N passed, M failed" line. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "../core/tn_cobs.h"
+#include "../core/tn_crc32.h"
+#include "../core/tn_frame.h"
+#include "../core/tn_msgpack.h"
+#include "../core/tn_trajectory.h"
+
+static unsigned passed, failed;
+
+#define CHECK(cond)                                                      \
+    do {                                                                 \
+        if (cond) {                                                      \
+            passed += 1;                                                 \
+        } else {                                                         \
+            failed += 1;                                                 \
+            printf("FAIL %s:%d: %s\n", __FILE__, __LINE__, #cond);       \
+        }                                                                \
+    } while (0)
+
+static void test_crc_check_value(void)
+{
+    const uint8_t digits[] = "123456789";
+    CHECK(tn_crc32(0, digits, 9) == TN_CRC_CHECK_VALUE);
+    /* Continuation equals one pass. */
+    CHECK(tn_crc32(tn_crc32(0, digits, 4), digits + 4, 5) == TN_CRC_CHECK_VALUE);
+}
+
+static void test_cobs_round_trips_and_canonical_long_block(void)
+{
+    uint8_t in[254], enc[300], buf[300];
+    size_t n, out_len, i;
+    for (i = 0; i < sizeof in; ++i) in[i] = (uint8_t)(i % 7 == 3 ? 0 : i + 1);
+    n = tn_cobs_encode(in, sizeof in, enc, sizeof enc);
+    CHECK(n > 0 && memchr(enc, 0, n) == NULL);
+    memcpy(buf, enc, n);
+    CHECK(tn_cobs_decode_in_place(buf, n, &out_len) && out_len == sizeof in);
+    CHECK(memcmp(buf, in, sizeof in) == 0);
+    /* 254 non-zero bytes: one 0xFF block and no trailing code byte (canonical form). */
+    for (i = 0; i < sizeof in; ++i) in[i] = 0x11;
+    n = tn_cobs_encode(in, sizeof in, enc, sizeof enc);
+    CHECK(n == 255 && enc[0] == 0xFF);
+    /* A code past the end is rejected. */
+    buf[0] = 5;
+    buf[1] = 1;
+    CHECK(!tn_cobs_decode_in_place(buf, 2, &out_len));
+    /* Too small an output buffer fails cleanly. */
+    CHECK(tn_cobs_encode(in, 10, enc, 5) == 0);
+}
+
+static void test_msgpack_rejects_non_canonical_forms(void)
+{
+    tn_mp_reader r;
+    uint32_t u;
+    float f;
+    static const uint8_t uint16_small[] = {0xCD, 0x00, 0x05};
+    static const uint8_t uint8_small[] = {0xCC, 0x05};
+    static const uint8_t float64[] = {0xCB, 0x3F, 0xF0, 0, 0, 0, 0, 0, 0};
+    static const uint8_t fixint[] = {0x05};
+    static const uint8_t nan32[] = {0xCA, 0x7F, 0xC0, 0x00, 0x00};
+    static const uint8_t bad_utf8[] = {0xA2, 0xC0, 0x80}; /* overlong NUL */
+    static const uint8_t surrogate[] = {0xA3, 0xED, 0xA0, 0x80};
+    char s[8];
+    uint8_t len;
+    tn_mp_reader_init(&r, uint16_small, sizeof uint16_small);
+    CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    tn_mp_reader_init(&r, uint8_small, sizeof uint8_small);
+    CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    tn_mp_reader_init(&r, fixint, sizeof fixint);
+    CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
+    tn_mp_reader_init(&r, fixint, sizeof fixint);
+    CHECK(!tn_mp_get_uint(&r, &u, 6, 100)); /* out of range */
+    tn_mp_reader_init(&r, float64, sizeof float64);
+    CHECK(!tn_mp_get_f32(&r, &f, -10.0f, 10.0f));
+    tn_mp_reader_init(&r, nan32, sizeof nan32);
+    CHECK(!tn_mp_get_f32(&r, &f, -10.0f, 10.0f));
+    tn_mp_reader_init(&r, bad_utf8, sizeof bad_utf8);
+    CHECK(!tn_mp_get_str(&r, s, 8, &len));
+    tn_mp_reader_init(&r, surrogate, sizeof surrogate);
+    CHECK(!tn_mp_get_str(&r, s, 8, &len));
+}
+
+static void test_receiver_too_long_then_resync(void)
+{
+    static tn_rx rx;
+    unsigned i, too_long = 0, blocks = 0;
+    tn_rx_init(&rx);
+    for (i = 0; i < 300; ++i) too_long += tn_rx_push(&rx, 0x41) == TN_RX_TOO_LONG;
+    CHECK(too_long == 1);
+    CHECK(tn_rx_push(&rx, 0) == TN_RX_NONE); /* the end of the skipped run */
+    CHECK(tn_rx_push(&rx, 0) == TN_RX_NONE); /* idle fill */
+    for (i = 0; i < 5; ++i) blocks += tn_rx_push(&rx, 0x42) == TN_RX_BLOCK;
+    CHECK(tn_rx_push(&rx, 0) == TN_RX_BLOCK && rx.len == 5 && blocks == 0);
+}
+
+static void test_reframe_changes_only_hops(void)
+{
+    tn_header h = {0, 0, 0, TN_FLAG_ACK_REQUESTED, 77, TN_ADDR_HOST, 0x0102, 3, 128};
+    tn_body b;
+    tn_message m;
+    uint8_t wire[TN_MAX_FRAME_WIRE_BYTES], again[TN_MAX_FRAME_WIRE_BYTES];
+    uint8_t block[TN_MAX_FRAME_WIRE_BYTES];
+    size_t n, n2;
+    b.type = TN_TYPE_PING;
+    b.as.ping.nonce = 0xC0FFEEu;
+    n = tn_encode(&h, &b, wire, sizeof wire);
+    CHECK(n > 0);
+    memcpy(block, wire, n - 1);
+    CHECK(tn_decode_block(block, n - 1, &m) == TN_DECODE_OK && m.h.hops == 3);
+    n2 = tn_reframe_with_hops(block, m.raw_len, 4, again, sizeof again);
+    h.hops = 4;
+    CHECK(n2 == tn_encode(&h, &b, wire, sizeof wire) && memcmp(again, wire, n2) == 0);
+}
+
+static void test_trajectory_arrives_synchronised_within_limits(void)
+{
+    tn_trajectory tr;
+    const float q0[3] = {0.7f, 0.2f, 1.1f}, v0[3] = {0.0f, 0.5f, -0.3f};
+    const float q1[3] = {0.3f, 1.0f, 1.1f};
+    float q[3], v[3], t, vmax = 6.98f, amax = 2.618f, prev[3] = {0.0f, 0.5f, -0.3f};
+    int i, ok = 1;
+    CHECK(tn_plan_move(&tr, q0, v0, q1, vmax, amax));
+    for (t = 0.0f; t <= tr.duration + 0.1f; t += 0.004f) {
+        tn_trajectory_sample(&tr, t, q, v);
+        for (i = 0; i < 3; ++i) {
+            if (fabsf(v[i]) > vmax * 1.0001f) ok = 0;
+            if (fabsf(v[i] - prev[i]) > amax * 0.004f * 1.01f + 1e-5f) ok = 0;
+            prev[i] = v[i];
+        }
+    }
+    CHECK(ok);
+    tn_trajectory_sample(&tr, tr.duration, q, v);
+    for (i = 0; i < 3; ++i) CHECK(q[i] == q1[i] && v[i] == 0.0f);
+}
+
+int main(void)
+{
+    test_crc_check_value();
+    test_cobs_round_trips_and_canonical_long_block();
+    test_msgpack_rejects_non_canonical_forms();
+    test_receiver_too_long_then_resync();
+    test_reframe_changes_only_hops();
+    test_trajectory_arrives_synchronised_within_limits();
+    printf("%u passed, %u failed\n", passed, failed);
+    return failed == 0 ? 0 : 1;
+}
