@@ -49,7 +49,7 @@ $(OUT)/test_core: tests/test_core.c $(CORE_SRC) $(TEST_SUPPORT) $(HEADERS) | $(O
 	$(CC) $(ALL_CFLAGS) -o $@ tests/test_core.c $(CORE_SRC) $(TEST_SUPPORT) -lm
 
 $(OUT)/tilenet-fw-host: $(HOST_SRC) $(CORE_SRC) $(HEADERS) | $(OUT)
-	$(CC) $(ALL_CFLAGS) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -o $@ $(HOST_SRC) $(CORE_SRC) -lm -lpthread
+	$(CC) $(ALL_CFLAGS) -D_XOPEN_SOURCE=600 -D_DEFAULT_SOURCE -o $@ $(HOST_SRC) $(CORE_SRC) -lm -lpthread
 
 test: $(OUT)/test_core
 	$(OUT)/test_core

@@ -87,21 +87,29 @@ static size_t frame_raw(uint8_t *raw, size_t n, uint8_t *out, size_t cap)
     return enc + 1u;
 }
 
-size_t tn_encode(const tn_header *h, const tn_body *body, uint8_t *out, size_t cap)
+size_t tn_encode_raw(const tn_header *h, const tn_body *body, uint8_t *raw, size_t cap)
 {
-    uint8_t raw[TN_MAX_DECODED_BYTES];
     tn_header hh = *h;
     const tn_type_info *info = tn_type_info_of(body->type);
     size_t len;
-    if (info == NULL) return 0;
+    if (info == NULL || cap < TN_MIN_DECODED_BYTES) return 0;
+    if (cap > TN_MAX_DECODED_BYTES) cap = TN_MAX_DECODED_BYTES;
     hh.version = TN_PROTOCOL_VERSION;
     hh.type = body->type;
     hh.schema = info->schema;
     tn_header_pack(&hh, raw);
-    len = tn_body_encode(body, raw + TN_HEADER_SIZE,
-                         sizeof raw - TN_HEADER_SIZE - TN_CRC_SIZE);
+    len = tn_body_encode(body, raw + TN_HEADER_SIZE, cap - TN_HEADER_SIZE - TN_CRC_SIZE);
     if (len == 0) return 0;
-    return frame_raw(raw, TN_HEADER_SIZE + len, out, cap);
+    put_le32(raw + TN_HEADER_SIZE + len, tn_crc32(0, raw, TN_HEADER_SIZE + len));
+    return TN_HEADER_SIZE + len + TN_CRC_SIZE;
+}
+
+size_t tn_encode(const tn_header *h, const tn_body *body, uint8_t *out, size_t cap)
+{
+    uint8_t raw[TN_MAX_DECODED_BYTES];
+    size_t n = tn_encode_raw(h, body, raw, sizeof raw);
+    if (n == 0) return 0;
+    return frame_raw(raw, n - TN_CRC_SIZE, out, cap);
 }
 
 size_t tn_reframe_with_hops(uint8_t *raw, size_t n, uint8_t hops, uint8_t *out, size_t cap)

@@ -52,6 +52,10 @@ uint8_t tn_decode_block(uint8_t *block, size_t n, tn_message *out);
  * would exceed TN_MAX_FRAME_WIRE_BYTES or cap. */
 size_t tn_encode(const tn_header *h, const tn_body *body, uint8_t *out, size_t cap);
 
+/* The raw frame (header || body || crc, CRC computed) of a message, as a receiver holds
+ * it after decoding: the input of tn_reframe_with_hops. Returns its length, 0 if too long. */
+size_t tn_encode_raw(const tn_header *h, const tn_body *body, uint8_t *raw, size_t cap);
+
 /* Re-frame the raw decoded bytes raw[0..n) (header || body || crc) with `hops` set and
  * the CRC recomputed: the one forwarding path, the only change a forwarder makes.
  * raw is modified; returns the wire length written to out, 0 if it does not fit. */

@@ -20,7 +20,14 @@ from firmware_proto.codegen.c_fields import CField, c_field, c_float, c_random, 
 from firmware_proto.enums import CONFIG_SPECS, Capability, ConfigKey, Fault, NackCode, TileMode
 from firmware_proto.errors import ERROR_KINDS
 from firmware_proto.examples import examples
-from firmware_proto.messages import CATALOGUE, ENCODER_COUNTS, SCHEMA_FINGERPRINT, SCHEMA_TAGS, Body
+from firmware_proto.messages import (
+    CATALOGUE,
+    ENCODER_COUNTS,
+    SCHEMA_FINGERPRINT,
+    SCHEMA_TAGS,
+    Body,
+    Role,
+)
 
 __all__ = ["GENERATED_DIR", "generated_files", "header_text", "source_text", "testing_text"]
 
@@ -204,11 +211,25 @@ def header_text() -> str:
         *_type_defines(),
         *_structs(),
         *_config_table_decl(),
-        "/* Per-type facts: schema tag and name; NULL for a type id not in the catalogue. */",
+        "/* ---- the message contract (Body.CONTRACT, firmware_proto.contract) ----",
+        " * role: TN_ROLE_*; reply: the typed reply's type id, 0 = an Ack; query: answered",
+        " * even without ACK_REQUESTED; motion: refused LATCHED while latched; dedup: executed",
+        " * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST. */",
+        "#define TN_ROLE_REQUEST 0u",
+        "#define TN_ROLE_REPLY 1u",
+        "#define TN_ROLE_LINK_LOCAL 2u",
+        "",
+        "/* Per-type facts; tn_type_info_of gives NULL for a type id not in the catalogue. */",
         "typedef struct {",
         "    uint8_t type;",
         "    uint8_t schema;",
         "    uint8_t n_fields;",
+        "    uint8_t role;",
+        "    uint8_t reply;",
+        "    bool query;",
+        "    bool motion;",
+        "    bool dedup;",
+        "    bool broadcast;",
         "    const char *name;",
         "} tn_type_info;",
         "const tn_type_info *tn_type_info_of(uint8_t type);",
@@ -262,6 +283,24 @@ def _config_table() -> list[str]:
     return out
 
 
+_ROLES = {Role.REQUEST: "TN_ROLE_REQUEST", Role.REPLY: "TN_ROLE_REPLY"}
+
+
+def _type_info_row(cls: type[Body]) -> str:
+    name = snake(cls.__name__).upper()
+    c = cls.CONTRACT
+    reply = f"TN_TYPE_{snake(c.reply.__name__).upper()}" if c.reply is not None else "0u"
+
+    def flag(x: bool) -> str:
+        return "true" if x else "false"
+
+    return (
+        f"    {{TN_TYPE_{name}, TN_SCHEMA_{name}, {len(cls.FIELDS)}u, "
+        f"{_ROLES.get(c.role, 'TN_ROLE_LINK_LOCAL')}, {reply}, {flag(c.query)}, "
+        f'{flag(c.motion)}, {flag(c.dedup)}, {flag(c.broadcast)}, "{cls.__name__}"}},'
+    )
+
+
 def source_text() -> str:
     """The text of ``tn_catalogue.c``."""
     types = [CATALOGUE[t] for t in sorted(CATALOGUE)]
@@ -280,10 +319,7 @@ def source_text() -> str:
     lines += _config_table()
     lines += ["static const tn_type_info type_infos[TN_N_TYPES] = {"]
     for cls in types:
-        name = snake(cls.__name__).upper()
-        lines.append(
-            f'    {{TN_TYPE_{name}, TN_SCHEMA_{name}, {len(cls.FIELDS)}u, "{cls.__name__}"}},'
-        )
+        lines.append(_type_info_row(cls))
     lines += [
         "};",
         "",

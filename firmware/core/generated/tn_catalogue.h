@@ -381,11 +381,25 @@ typedef struct {
 /* Indexed by TN_CFG_* (entry 0 unused). */
 extern const tn_config_spec tn_config_specs[TN_CFG_COUNT + 1u];
 
-/* Per-type facts: schema tag and name; NULL for a type id not in the catalogue. */
+/* ---- the message contract (Body.CONTRACT, firmware_proto.contract) ----
+ * role: TN_ROLE_*; reply: the typed reply's type id, 0 = an Ack; query: answered
+ * even without ACK_REQUESTED; motion: refused LATCHED while latched; dedup: executed
+ * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST. */
+#define TN_ROLE_REQUEST 0u
+#define TN_ROLE_REPLY 1u
+#define TN_ROLE_LINK_LOCAL 2u
+
+/* Per-type facts; tn_type_info_of gives NULL for a type id not in the catalogue. */
 typedef struct {
     uint8_t type;
     uint8_t schema;
     uint8_t n_fields;
+    uint8_t role;
+    uint8_t reply;
+    bool query;
+    bool motion;
+    bool dedup;
+    bool broadcast;
     const char *name;
 } tn_type_info;
 const tn_type_info *tn_type_info_of(uint8_t type);

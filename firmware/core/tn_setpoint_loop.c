@@ -1,0 +1,61 @@
+/* The fixed-rate loop (tilenet/agent/setpoint_loop.py): start a committed move when its
+ * time has come, tick the generator, command the motors, read the encoders, check the
+ * watchdog, do the housekeeping (link liveness, NeighbourPose, LinkState) and send a
+ * due state-stream frame. */
+#include "tn_internal.h"
+
+static void command_motors(tn_tile *t)
+{
+    float shaft[3], vel[3];
+    int i;
+    for (i = 0; i < 3; ++i) {
+        float zero = (float)t->calibration.zero[i] * (6.28318530717958647692f /
+                                                      (float)TN_ENCODER_COUNTS);
+        float dir = t->calibration.reversed[i] ? -1.0f : 1.0f;
+        shaft[i] = zero + dir * t->setpoint.theta[i];
+        vel[i] = dir * t->setpoint.velocity_ff[i];
+    }
+    t->hal->motor_command(t->hal->ctx, shaft, vel);
+}
+
+static void watchdog_trip(tn_tile *t, uint64_t now)
+{
+    if (!tn_gen_estopped(&t->gen)) {
+        int i;
+        tn_hold_measured(t, now);
+        for (i = 0; i < 3; ++i) t->target_pose[i] = t->current_pose[i];
+    }
+    t->safe_hold = true;
+}
+
+static void housekeeping(tn_tile *t, uint64_t now)
+{
+    t->next_housekeeping_us = now + t->config.neighbour_period_us;
+    tn_refresh_links(t, now);
+    tn_announce(t, now);
+    if (now >= t->next_link_state_us) tn_send_link_state(t, now);
+}
+
+void tn_tile_tick(tn_tile *t, uint64_t now)
+{
+    tn_watchdog *wd = &t->watchdog;
+    tn_stream_pacer *s = &t->stream;
+    if (t->pending.active && now >= t->pending.start_us) tn_start_committed(t, now);
+    tn_gen_tick(&t->gen, now, &t->setpoint);
+    t->have_setpoint = true;
+    command_motors(t);
+    tn_read_measured(t);
+    t->counters.ticks += 1u;
+    if (wd->armed && !wd->latched && now >= wd->deadline_us) {
+        wd->latched = true; /* and disarmed: after Resume the next heartbeat arms it */
+        wd->armed = false;
+        wd->trips += 1u;
+        watchdog_trip(t, now);
+    }
+    if (now >= t->next_housekeeping_us) housekeeping(t, now);
+    if (s->active && now >= s->next_due_us) {
+        uint64_t next = s->next_due_us + s->period_us;
+        s->next_due_us = next <= now ? now + s->period_us : next; /* behind: skip, no burst */
+        tn_send_state(t, s->dst);
+    }
+}
