@@ -20,7 +20,7 @@ TEST_SUPPORT := tests/tn_rng.c core/generated/tn_catalogue_random.c
 HEADERS := $(wildcard core/*.h core/generated/*.h tests/*.h host/*.h)
 HOST_SRC := $(wildcard host/*.c)
 
-.PHONY: all tools host fuzz test arm clean codec-tool kin-tool test-core
+.PHONY: all tools host fuzz test arm teensy-check clean codec-tool kin-tool test-core
 
 all: tools host
 
@@ -71,6 +71,20 @@ $(OUT)/arm/%.o: %.c $(HEADERS) target/arm_image.h
 
 $(OUT)/arm/tile.elf: $(ARM_OBJ)
 	$(ARM_CC) $(ARM_FLAGS) -Wl,--gc-sections --specs=nosys.specs -o $@ $(ARM_OBJ) -lm
+
+# The Teensy glue against stub headers of the Arduino/SimpleFOC API it calls: with the
+# host C++ compiler (always) and arm-none-eabi-g++ for Cortex-M7 (when installed).
+CXX      ?= c++
+ARM_CXX  ?= arm-none-eabi-g++
+GLUE_FLAGS := -std=c++17 -Wall -Wextra -Werror -Wdouble-promotion -Wconversion -Wshadow \
+              -Itarget/teensy/stubs -Icore
+teensy-check: | $(OUT)
+	$(CXX) $(GLUE_FLAGS) -fsyntax-only target/teensy/src/main.cpp
+	@if command -v $(ARM_CXX) >/dev/null; then \
+	  $(ARM_CXX) $(GLUE_FLAGS) -mcpu=cortex-m7 -mfpu=fpv5-d16 -mfloat-abi=hard -mthumb \
+	    -fno-exceptions -fno-rtti -c -o $(OUT)/teensy_main.o target/teensy/src/main.cpp && \
+	  echo "teensy glue: compiled for Cortex-M7 against the stubs"; \
+	else echo "teensy glue: $(ARM_CXX) not installed, host syntax check only"; fi
 
 $(OUT):
 	mkdir -p $(OUT)
