@@ -45,19 +45,19 @@ static void reply(tn_tile *t, uint8_t port, const tn_message *request, const tn_
 }
 
 /* The answer the flag rule gives an executed request (firmware_proto.contract), into
- * `out`; false = no answer. Transitional as the Python agent's: a unicast request with a
- * typed reply is answered without ACK_REQUESTED too. */
+ * `out`; false = no answer. A unicast request with ACK_REQUESTED gets its typed reply or an
+ * Ack; one without gets none unless it is a query; a broadcast is never answered. */
 static bool success_answer(const tn_message *msg, const tn_type_info *info, const tn_reply *r,
                            tn_body *out)
 {
     bool asked = (msg->h.flags & TN_FLAG_ACK_REQUESTED) != 0;
     if (info->role != TN_ROLE_REQUEST || msg->h.dst == TN_ADDR_BROADCAST) return false;
+    if (!asked && !info->query) return false;
     if (info->reply != 0u) {
         if (r->kind != TN_ANSWER_BODY) return false;
         *out = r->body;
         return true;
     }
-    if (!asked) return false;
     out->type = TN_TYPE_ACK;
     out->as.ack.request_type = msg->h.type;
     out->as.ack.request_hops = msg->h.hops;
