@@ -20,7 +20,7 @@ TEST_SUPPORT := tests/tn_rng.c core/generated/tn_catalogue_random.c
 HEADERS := $(wildcard core/*.h core/generated/*.h tests/*.h host/*.h)
 HOST_SRC := $(wildcard host/*.c)
 
-.PHONY: all tools host fuzz test arm teensy-check clean codec-tool kin-tool test-core
+.PHONY: all tools host fuzz test arm teensy-check clean codec-tool kin-tool test-core bench-tool
 
 all: tools host
 
@@ -33,6 +33,8 @@ codec-tool: $(OUT)/codec_tool
 kin-tool: $(OUT)/kin_tool
 
 test-core: $(OUT)/test_core
+
+bench-tool: $(OUT)/bench_tool
 
 fuzz: $(OUT)/fuzz_decoder
 
@@ -47,6 +49,9 @@ $(OUT)/kin_tool: tests/kin_tool.c $(CORE_SRC) $(HEADERS) | $(OUT)
 
 $(OUT)/test_core: tests/test_core.c $(CORE_SRC) $(TEST_SUPPORT) $(HEADERS) | $(OUT)
 	$(CC) $(ALL_CFLAGS) -o $@ tests/test_core.c $(CORE_SRC) $(TEST_SUPPORT) -lm
+
+$(OUT)/bench_tool: tests/bench_tool.c $(CORE_SRC) $(HEADERS) | $(OUT)
+	$(CC) $(ALL_CFLAGS) -D_POSIX_C_SOURCE=200809L -o $@ tests/bench_tool.c $(CORE_SRC) -lm
 
 $(OUT)/tilenet-fw-host: $(HOST_SRC) $(CORE_SRC) $(HEADERS) | $(OUT)
 	$(CC) $(ALL_CFLAGS) -D_XOPEN_SOURCE=600 -D_DEFAULT_SOURCE -o $@ $(HOST_SRC) $(CORE_SRC) -lm -lpthread

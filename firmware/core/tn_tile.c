@@ -61,9 +61,11 @@ void tn_tile_init(tn_tile *t, const tn_hal *hal, const tn_tile_config *cfg,
 void tn_tile_on_bytes(tn_tile *t, uint8_t port, const uint8_t *data, size_t len,
                       uint64_t now_us)
 {
-    tn_port_state *ps = &t->ports[port];
+    tn_port_state *ps;
     size_t i;
-    if (port >= TN_N_PORTS || ps->disabled) return; /* LinkDisable: behave as a cut cable */
+    if (port >= TN_N_PORTS) return;
+    ps = &t->ports[port];
+    if (ps->disabled) return; /* LinkDisable: behave as a cut cable */
     for (i = 0; i < len; ++i) {
         tn_rx_event ev = tn_rx_push(&ps->rx, data[i]);
         if (ev == TN_RX_TOO_LONG) {

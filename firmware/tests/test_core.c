@@ -8,6 +8,7 @@
 #include "../core/tn_crc32.h"
 #include "../core/tn_frame.h"
 #include "../core/tn_msgpack.h"
+#include "../core/tn_reply_cache.h"
 #include "../core/tn_trajectory.h"
 
 static unsigned passed, failed;
@@ -137,6 +138,47 @@ static void test_trajectory_arrives_synchronised_within_limits(void)
     for (i = 0; i < 3; ++i) CHECK(q[i] == q1[i] && v[i] == 0.0f);
 }
 
+static void test_flood_filter_window_and_capacity(void)
+{
+    static tn_flood_filter f;
+    unsigned i, seen = 0;
+    tn_flood_init(&f);
+    CHECK(!tn_flood_seen(&f, 0xFFFD, 7, 1000));
+    CHECK(tn_flood_seen(&f, 0xFFFD, 7, 2999));  /* inside the 2 s window */
+    CHECK(!tn_flood_seen(&f, 0xFFFD, 7, 5100)); /* expired: new again */
+    for (i = 0; i < TN_FLOOD_ENTRIES; ++i) seen += tn_flood_seen(&f, 1, (uint16_t)i, 6000);
+    CHECK(seen == 0);
+    CHECK(tn_flood_seen(&f, 1, 5, 6001)); /* all 256 remembered */
+}
+
+static void test_reply_cache_replays_only_the_same_request(void)
+{
+    static tn_reply_cache c;
+    static const uint8_t pose_taken[19] = {0x95};
+    tn_reply_entry *e;
+    unsigned i;
+    tn_reply_cache_init(&c);
+    tn_reply_cache_store(&c, 0xFFFD, 9, TN_TYPE_SET_POSE, 0xAABBCCDDu, 100, TN_TYPE_POSE_TAKEN,
+                         pose_taken, sizeof pose_taken);
+    e = tn_reply_cache_lookup(&c, 0xFFFD, 9, TN_TYPE_SET_POSE, 0xAABBCCDDu, 500);
+    CHECK(e != NULL && e->reply_type == TN_TYPE_POSE_TAKEN && e->reply_len == 19);
+    /* Another body under the same (src, seq) is a new request, and forgets the old one. */
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 9, TN_TYPE_SET_POSE, 0x11111111u, 600) == NULL);
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 9, TN_TYPE_SET_POSE, 0xAABBCCDDu, 700) == NULL);
+    /* Expired after the window. */
+    tn_reply_cache_store(&c, 0xFFFD, 10, TN_TYPE_STOP, 1u, 1000, 0u, NULL, 0);
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 10, TN_TYPE_STOP, 1u, 2999) != NULL);
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 10, TN_TYPE_STOP, 1u, 3001) == NULL);
+    /* Full: the oldest entry is the one forgotten. */
+    for (i = 0; i < TN_REPLY_ENTRIES + 1u; ++i) {
+        tn_reply_cache_store(&c, 0xFFFD, (uint16_t)(100 + i), TN_TYPE_STOP, 1u, 4000 + i, 0u, NULL,
+                             0);
+    }
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 100, TN_TYPE_STOP, 1u, 4100) == NULL);
+    CHECK(tn_reply_cache_lookup(&c, 0xFFFD, 101, TN_TYPE_STOP, 1u, 4100) != NULL);
+    CHECK(sizeof(tn_reply_entry) <= 40u);
+}
+
 int main(void)
 {
     test_crc_check_value();
@@ -145,6 +187,8 @@ int main(void)
     test_receiver_too_long_then_resync();
     test_reframe_changes_only_hops();
     test_trajectory_arrives_synchronised_within_limits();
+    test_flood_filter_window_and_capacity();
+    test_reply_cache_replays_only_the_same_request();
     printf("%u passed, %u failed\n", passed, failed);
     return failed == 0 ? 0 : 1;
 }
