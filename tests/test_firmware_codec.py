@@ -78,13 +78,14 @@ def test_c_rejects_what_python_rejects_and_names_the_same_kind() -> None:
     rng = random.Random(7)
     frames: list[bytes] = []
     for _ in range(3000):
-        frame = bytearray(bytes.fromhex(rng.choice(GOLDEN)["frame_hex"]))
+        mutated = bytearray(bytes.fromhex(rng.choice(GOLDEN)["frame_hex"]))
         for _ in range(rng.randint(1, 3)):
-            frame[rng.randrange(len(frame) - 1)] = rng.randrange(1, 256)
-        frames.append(bytes(frame))
+            mutated[rng.randrange(len(mutated) - 1)] = rng.randrange(1, 256)
+        frames.append(bytes(mutated))
     out = run_lines(tool, [f"D {f.hex()}" for f in frames])
     for frame, line in zip(frames, out, strict=True):
-        (py,) = fp.Decoder().feed(frame) or [None]
+        decoded = fp.Decoder().feed(frame)
+        py = decoded[0] if decoded else None
         if line.startswith("OK"):
             assert isinstance(py, fp.Message)
             assert line == f"OK {encode(py).hex()}"
