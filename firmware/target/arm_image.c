@@ -11,7 +11,9 @@
 
 /* The board's statics: the tile, and four UARTs' extra buffers. */
 static tn_tile tile;
-static uint8_t uart_rx[4][TN_BOARD_RX_BYTES];
+/* Filled by the UART ISR/DMA on a board; volatile so the image keeps them. */
+static volatile uint8_t uart_rx[4][TN_BOARD_RX_BYTES];
+static volatile uint16_t uart_rx_len[4];
 static uint8_t uart_tx[4][TN_BOARD_TX_BYTES];
 static volatile uint64_t clock_us;
 static uint8_t flash_record[64];
@@ -26,10 +28,15 @@ static bool board_write(void *ctx, uint8_t port, const uint8_t *frame, size_t le
 
 static size_t board_read(void *ctx, uint8_t port, uint8_t *buf, size_t cap)
 {
+    size_t n = 0;
     (void)ctx;
-    if (port >= 4u || cap == 0) return 0;
-    buf[0] = uart_rx[port][0];
-    return 0;
+    if (port >= 4u) return 0;
+    while (n < cap && n < uart_rx_len[port]) {
+        buf[n] = uart_rx[port][n];
+        n += 1;
+    }
+    uart_rx_len[port] = 0;
+    return n;
 }
 
 static void board_motor(void *ctx, const float shaft[3], const float velocity[3])
