@@ -52,7 +52,8 @@ def test_geometry_defaults_match_the_python_tile_and_array() -> None:
     assert "TN_PI / 3.0f, TN_PI, 5.0f * TN_PI / 3.0f" in kin
     assert (tile.theta_min, tile.theta_max) == (0.0, 7 * math.pi / 18)
     assert "g->theta_min = 0.0f;" in kin
-    assert "g->theta_max = 7.0f * TN_PI / 18.0f;" in kin
+    (hexa,) = re.findall(r"g->theta_max = (0x[0-9a-fp.+-]+)f;", kin)
+    assert float.fromhex(hexa) == f32(tile.theta_max)
     tile_c = (FIRMWARE / "core" / "tn_tile.c").read_text(encoding="utf-8")
     assert _c_number(tile_c, r"g->spacing = ([0-9.]+)f;") == array.spacing
     assert _c_number(tile_c, r"g->material_length = ([0-9.]+)f;") == array.material_length

@@ -19,7 +19,7 @@ void tn_tile_geometry_default(tn_tile_geometry *g)
         g->sin_az[i] = sinf(az[i]);
     }
     g->theta_min = 0.0f;
-    g->theta_max = 7.0f * TN_PI / 18.0f;
+    g->theta_max = 0x1.38c354p+0f; /* 7π/18 rounded to nearest binary32 (float arithmetic rounds up) */
 }
 
 /* A_i = sin φ cos(δ − Φᵢ) for each leg. */

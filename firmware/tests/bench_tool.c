@@ -3,7 +3,9 @@
  * Reads hex wire frames, one per line, until EOF; feeds them in order to one tile's USB
  * port (the first is expected to enumerate it) and prints
  *   "BENCH frames=<n> seconds=<s> frames_per_s=<f> replies=<r>"
- * Replies are encoded and handed to a HAL that discards them (counted). */
+ * Replies are encoded and handed to a HAL that discards them (counted).
+ * With --replies, prints instead one line per input frame: the hex of every frame the
+ * tile sent while handling it, space-separated (the behaviour differential test). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,14 +14,18 @@
 #include "../core/tn_tile.h"
 
 static unsigned long replies;
+static bool print_replies;
 
 static bool hal_write(void *ctx, uint8_t port, const uint8_t *frame, size_t len)
 {
+    size_t i;
     (void)ctx;
     (void)port;
-    (void)frame;
-    (void)len;
     replies += 1;
+    if (print_replies) {
+        putchar(' ');
+        for (i = 0; i < len; ++i) printf("%02x", frame[i]);
+    }
     return true;
 }
 
@@ -74,7 +80,7 @@ static double seconds_now(void)
     return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
     static const tn_hal hal = {NULL, hal_write, hal_read, hal_motor, hal_encoders,
                                hal_load, hal_save, hal_micros};
@@ -87,6 +93,7 @@ int main(void)
     tn_array_geometry geom;
     double t0, t1;
     if (frames == NULL || lens == NULL) return 1;
+    print_replies = argc > 1 && strcmp(argv[1], "--replies") == 0;
     while (count < cap && fgets(line, sizeof line, stdin) != NULL) {
         size_t n = 0;
         const char *s = line;
@@ -105,11 +112,14 @@ int main(void)
     for (i = 0; i < count; ++i) {
         /* 100 µs of tile time per frame: the caches age as on a busy link. */
         tn_tile_on_bytes(&tile, TN_PORT_USB, frames + i * 64u, lens[i], (uint64_t)i * 100u);
+        if (print_replies) putchar('\n');
         total += 1;
     }
     t1 = seconds_now();
-    printf("BENCH frames=%lu seconds=%.6f frames_per_s=%.0f replies=%lu\n", (unsigned long)total,
-           t1 - t0, (double)total / (t1 - t0), replies);
+    if (!print_replies) {
+        printf("BENCH frames=%lu seconds=%.6f frames_per_s=%.0f replies=%lu\n",
+               (unsigned long)total, t1 - t0, (double)total / (t1 - t0), replies);
+    }
     free(frames);
     free(lens);
     return 0;
