@@ -123,6 +123,7 @@ def test_c_decoder_fuzz_smoke_under_sanitizers() -> None:
     assert got["accepted"] > 100
     assert got["crc"] > 100
     assert got["bad_body"] > 100
+    assert got["too_long"] > 100
 
 
 @pytest.mark.slow

@@ -42,7 +42,7 @@ static size_t mutate_bytes(uint8_t *buf, size_t n, tn_rng *rng)
 {
     unsigned rounds = 1u + (tn_rng_next(rng) & 3u), k;
     for (k = 0; k < rounds; ++k) {
-        uint32_t op = tn_rng_next(rng) % 7u;
+        uint32_t op = tn_rng_next(rng) % 8u;
         size_t pos = n ? tn_rng_next(rng) % n : 0;
         if (op == 0 && n) {
             buf[pos] ^= (uint8_t)(1u << (tn_rng_next(rng) & 7u));
@@ -64,8 +64,13 @@ static size_t mutate_bytes(uint8_t *buf, size_t n, tn_rng *rng)
                 memcpy(buf + n, seeds[s], add);
                 n += add;
             }
-        } else if (n) {
+        } else if (op == 6 && n) {
             buf[pos] = 0;
+        } else {
+            size_t j; /* no delimiters: long runs for the too_long path */
+            for (j = 0; j < n; ++j) {
+                if (buf[j] == 0) buf[j] = 0x55;
+            }
         }
     }
     return n;
@@ -137,7 +142,20 @@ int main(int argc, char **argv)
     for (i = 0; i < inputs; ++i) {
         uint32_t s = tn_rng_next(&rng) % n_seeds;
         size_t n, k;
-        if (tn_rng_next(&rng) & 1u) {
+        if ((tn_rng_next(&rng) & 15u) == 0) {
+            /* Several seeds back to back, delimiters stripped, then one: > 255 bytes. */
+            size_t j;
+            n = 0;
+            while (n < 600) {
+                uint32_t t = tn_rng_next(&rng) % n_seeds;
+                memcpy(input + n, seeds[t], seed_len[t]);
+                n += seed_len[t];
+            }
+            for (j = 0; j < n; ++j) {
+                if (input[j] == 0) input[j] = 0x33;
+            }
+            input[n++] = 0;
+        } else if (tn_rng_next(&rng) & 1u) {
             n = mutate_decoded(seeds[s], seed_len[s], input, &rng);
         } else {
             n = seed_len[s];
