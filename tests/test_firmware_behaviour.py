@@ -10,48 +10,33 @@ is left out, and a saturated φ is compared to 1e-5 rad.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import subprocess
 from typing import Any
 
-import numpy as np
-from firmware_build import build
+from firmware_build import FIRMWARE, build
 
 from firmware_proto import messages as m
-from firmware_proto.addresses import BROADCAST, HOST, LOCAL, Port
+from firmware_proto.addresses import BROADCAST, HOST, LOCAL
 from firmware_proto.codec import Decoder, encode, encode_frame, pack_body
 from firmware_proto.contract import request_flags
 from firmware_proto.enums import ConfigKey
 from firmware_proto.header import PROTOCOL_VERSION, Flags, Header
 from firmware_proto.messages import SCHEMA_TAGS
-from tilenet.agent import TileAgent
-from tilenet.motor_driver import Calibration
 
-#: The C host tool's encoders read 1820 counts on every leg; the Python legs say the same.
-_THETA = 1820 * 2 * math.pi / 16384
 _TILE = 0x0000
 
 
-class _HoldDriver:
-    def __init__(self) -> None:
-        self._theta = np.full(3, _THETA)
-        self.calibration = Calibration.identity()
-        self.energised = True
-
-    def command(self, theta: Any, velocity_ff: Any, now: float) -> None:
-        return None
-
-    def read_angles(self, now: float) -> Any:
-        return self._theta
-
-    def read_raw_angles(self, now: float) -> Any:
-        return self._theta
-
-    def energise(self, on: bool, now: float) -> None:
-        self.energised = on
-
-    def set_calibration(self, cal: Calibration) -> None:
-        self.calibration = cal
+def _bench() -> Any:
+    spec = importlib.util.spec_from_file_location(
+        "firmware_frames_bench", FIRMWARE / "bench" / "frames_per_second.py"
+    )
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 class _Script:
@@ -136,24 +121,9 @@ def _c_replies(frames: list[bytes]) -> list[list[bytes]]:
     return [[bytes.fromhex(x) for x in line.split()] for line in proc.stdout.splitlines()]
 
 
-class _NullLink:
-    pass
-
-
 def _python_replies(frames: list[bytes]) -> list[list[bytes]]:
-    agent: Any = TileAgent({Port.USB: _NullLink()}, _HoldDriver())  # type: ignore[dict-item]
-    agent._boot(0.0)
-    usb = agent.ports[Port.USB]
-    out = []
-    for i, frame in enumerate(frames):
-        for item in usb.decoder.feed(frame):
-            if isinstance(item, m.Message):
-                agent._on_message(usb, item, i * 1e-4)
-            else:
-                agent._on_error(usb, item, i * 1e-4)
-        out.append(list(usb.tx_queue))
-        usb.tx_queue.clear()
-    return out
+    tile = _bench().PythonTile()
+    return [tile.feed(frame, i * 1e-4) for i, frame in enumerate(frames)]
 
 
 def _comparable(frame: bytes) -> Any:

@@ -76,11 +76,14 @@ class _NullLink:
     """A Link stand-in for the USB port: the agent only checks it is there."""
 
 
-class _HoldDriver:
-    """Legs that stay at the neutral pose whatever they are told (no motor model cost)."""
+class HoldDriver:
+    """Legs that stay where they are whatever they are told (no motor model cost).
 
-    def __init__(self) -> None:
-        self._theta = np.full(3, 0.6982)
+    ``theta`` (rad) defaults to 1820 encoder counts on every leg, what the C tools read.
+    """
+
+    def __init__(self, theta: float = 1820 * 2 * math.pi / 16384) -> None:
+        self._theta = np.full(3, theta)
         self.calibration = Calibration.identity()
         self.energised = True
 
@@ -100,21 +103,42 @@ class _HoldDriver:
         self.calibration = cal
 
 
+class PythonTile:
+    """One Python tile agent with only a USB port, driven without an event loop.
+
+    :meth:`feed` hands it one wire frame at loop time ``now`` (s) through its receive
+    path and returns the frames it queued in answer. Works with the agent before and
+    after the firmware-shaped refactor (``boot``/``_feed`` or ``_boot``/``_on_message``).
+    """
+
+    def __init__(self) -> None:
+        self.agent: Any = TileAgent({Port.USB: _NullLink()}, HoldDriver())  # type: ignore[dict-item]
+        boot = getattr(self.agent, "boot", None) or self.agent._boot
+        boot(0.0)
+        state = getattr(self.agent, "state", self.agent)
+        self.usb: Any = state.ports[Port.USB]
+
+    def feed(self, frame: bytes, now: float) -> list[bytes]:
+        feed = getattr(self.agent, "_feed", None)
+        if feed is not None:
+            feed(self.usb, frame, now)
+        else:
+            for item in self.usb.decoder.feed(frame):
+                if isinstance(item, m.Message):
+                    self.agent._on_message(self.usb, item, now)
+                else:
+                    self.agent._on_error(self.usb, item, now)
+        out = list(self.usb.tx_queue)
+        self.usb.tx_queue.clear()
+        return out
+
+
 def run_python(frames: list[bytes]) -> dict[str, float]:
-    agent: Any = TileAgent({Port.USB: _NullLink()}, _HoldDriver())  # type: ignore[dict-item]
-    agent._boot(0.0)
-    usb = agent.ports[Port.USB]
+    tile = PythonTile()
     replies = 0
     start = time.perf_counter()
     for i, frame in enumerate(frames):
-        now = i * 1e-4  # 100 µs per frame, as the C run
-        for item in usb.decoder.feed(frame):
-            if isinstance(item, m.Message):
-                agent._on_message(usb, item, now)
-            else:
-                agent._on_error(usb, item, now)
-        replies += len(usb.tx_queue)
-        usb.tx_queue.clear()
+        replies += len(tile.feed(frame, i * 1e-4))  # 100 µs per frame, as the C run
     seconds = time.perf_counter() - start
     return {
         "frames": len(frames),
