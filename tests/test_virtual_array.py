@@ -30,6 +30,7 @@ from sim.virtual_array import (
     swapped_ports,
 )
 from tilenet.agent import AgentConfig
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
 from tilenet.host import DEFAULT_RETRY, ArrayClient, LinkStatus
 
@@ -80,7 +81,7 @@ async def test_enumeration_finds_a_4x4_with_one_tile_rotated_a_quarter_turn() ->
         assert taken.delta == pytest.approx(0.4, abs=1e-6)
         assert pose[:2] == pytest.approx([0.4, 0.25], abs=2e-3)  # rad: a few encoder counts
         assert pose[2] == pytest.approx(100.0, abs=0.1)  # mm
-        assert va.agent(1, 2).yaw_turns == 1
+        assert va.agent(1, 2).state.yaw_turns == 1
 
 
 @virtual_time
@@ -119,7 +120,7 @@ async def test_acked_commands_all_arrive_once_at_1e4_byte_error_rate_on_every_li
         client = ArrayClient(session, grid=(4, 4))
         await client.enumerate()
         await asyncio.sleep(0.3)
-        before = {rc: a.executed for rc, a in va.tiles()}
+        before = {rc: a.state.counters.executed for rc, a in va.tiles()}
         sent: dict[Coord, int] = dict.fromkeys(before, 0)
         for i in range(240):
             rc = (int(rng.integers(4)), int(rng.integers(4)))
@@ -131,7 +132,7 @@ async def test_acked_commands_all_arrive_once_at_1e4_byte_error_rate_on_every_li
             else:
                 await client.vibrate(rc, amplitude=0.0)
             sent[rc] += 1
-        after = {rc: a.executed for rc, a in va.tiles()}
+        after = {rc: a.state.counters.executed for rc, a in va.tiles()}
         # Every command acked (no exception above) and executed exactly once per tile,
         # retransmissions included; the faults were real and did cost retries.
         assert {rc: after[rc] - before[rc] for rc in after} == sent
@@ -167,10 +168,10 @@ async def test_heartbeat_loss_puts_every_tile_in_latched_safe_hold() -> None:
             assert state.mode is TileMode.SAFE_HOLD
             assert state.faults & Fault.WATCHDOG_LATCHED
         with pytest.raises(Nacked) as refused:
-            await client.set_pose((2, 2), (0.0, 0.0, 90.0))
+            await client.set_pose((2, 2), NEUTRAL_POSE)
         assert refused.value.code is NackCode.LATCHED
         await client.resume((2, 2))
-        await client.set_pose((2, 2), (0.0, 0.0, 90.0))
+        await client.set_pose((2, 2), NEUTRAL_POSE)
 
 
 @virtual_time
@@ -244,7 +245,7 @@ async def test_usb_on_another_tile_and_stage_commit_through_the_client() -> None
         await client.commit(batch, start_delay_us=20_000)
         await asyncio.sleep(2.5)
         assert va.poses()[..., 2] == pytest.approx(np.full((3, 3), 70.0), abs=0.2)
-        starts = [a.last_commit_start for _, a in va.tiles()]
+        starts = [a.state.last_commit_start for _, a in va.tiles()]
         assert None not in starts
         assert max(starts) - min(starts) < 1e-4
 
