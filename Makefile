@@ -5,7 +5,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
 
-.PHONY: demo test test-slow lint typecheck bench vectors clean firmware firmware-test firmware-arm
+.PHONY: demo test test-slow lint typecheck bench vectors clean firmware firmware-test firmware-arm \
+        firmware-if-cc
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,7 +25,7 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-test: lint typecheck
+test: lint typecheck firmware-if-cc
 	$(BIN)/python -m pytest -q
 
 test-slow: $(STAMP)
@@ -48,6 +49,17 @@ firmware-test: firmware
 
 firmware-arm:
 	$(MAKE) -C firmware arm
+
+# `make test` builds the C core and runs its unit tests when a C compiler is installed
+# (the fuzz of 1 M inputs and the conformance suite over a pty against the C host build
+# are in the slow suite); without one it says so and the Python suite runs alone.
+CC ?= cc
+firmware-if-cc:
+	@if command -v $(CC) >/dev/null 2>&1; then \
+	  $(MAKE) -s firmware-test; \
+	else \
+	  echo "firmware: no C compiler ('$(CC)') on PATH: C build and C unit tests skipped"; \
+	fi
 
 clean:
 	rm -rf $(VENV) $(OUT) build *.egg-info

@@ -1,5 +1,6 @@
 """The C host build as a user runs it: ``tilenet-fw-host`` behind a pty, judged by
-``tilenet conformance`` (the CLI, over the serial Link) on 1×1, 2×2 and 4×4; its own
+``tilenet conformance --port PTY`` as the README writes it (no --grid), twice against
+the same running process, on 1×1, 2×2 and 4×4 (slow suite); its own
 command line (one-line errors, clean stop on SIGTERM and --duration)."""
 
 from __future__ import annotations
@@ -36,9 +37,10 @@ def host_array(grid: str, *extra: str) -> Iterator[tuple[subprocess.Popen[str], 
         proc.wait(timeout=30)
 
 
-def _conformance(path: str, grid: str) -> subprocess.CompletedProcess[str]:
+def _conformance(path: str) -> subprocess.CompletedProcess[str]:
+    """The README's command as written: no --grid, the suite learns the shape itself."""
     return subprocess.run(
-        [sys.executable, "-m", "apps.cli", "conformance", "--port", path, "--grid", grid],
+        [sys.executable, "-m", "apps.cli", "conformance", "--port", path],
         capture_output=True,
         text=True,
         timeout=300,
@@ -46,31 +48,36 @@ def _conformance(path: str, grid: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _passes(grid: str, skipped: int) -> None:
+def _passes_twice(grid: str, skipped: int) -> None:
+    """Two suite runs against one running array program (a bench is not power-cycled)."""
     rows, cols = (int(x) for x in grid.split("x"))
     with host_array(grid) as (proc, path):
-        run = _conformance(path, grid)
-        assert run.returncode == 0, run.stdout + run.stderr
-        last = run.stdout.strip().splitlines()[-1]
-        assert f"0 failed, 0 errors, {skipped} skipped on a {rows}×{cols} endpoint" in last, last
-        assert "FAIL" not in run.stdout
+        for attempt in (1, 2):
+            run = _conformance(path)
+            assert run.returncode == 0, (attempt, run.stdout + run.stderr)
+            last = run.stdout.strip().splitlines()[-1]
+            want = f"0 failed, 0 errors, {skipped} skipped on a {rows}×{cols} endpoint"
+            assert want in last, (attempt, last)
+            assert "FAIL" not in run.stdout, attempt
+            assert proc.poll() is None, attempt  # the same process serves the second run
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0
     assert f"{rows * cols} tile(s) closed energised, holding" in err
 
 
-def test_conformance_suite_passes_against_the_c_host_build_on_2x2() -> None:
-    _passes("2x2", 0)
+@pytest.mark.slow
+def test_conformance_suite_passes_twice_against_the_c_host_build_on_1x1() -> None:
+    _passes_twice("1x1", 3)  # the three multi-tile forwarding cases
 
 
 @pytest.mark.slow
-def test_conformance_suite_passes_against_the_c_host_build_on_1x1() -> None:
-    _passes("1x1", 3)  # the three multi-tile forwarding cases
+def test_conformance_suite_passes_twice_against_the_c_host_build_on_2x2() -> None:
+    _passes_twice("2x2", 0)
 
 
 @pytest.mark.slow
-def test_conformance_suite_passes_against_the_c_host_build_on_4x4() -> None:
-    _passes("4x4", 0)
+def test_conformance_suite_passes_twice_against_the_c_host_build_on_4x4() -> None:
+    _passes_twice("4x4", 0)
 
 
 def test_host_prints_the_pty_path_and_stops_after_duration(tmp_path: Path) -> None:

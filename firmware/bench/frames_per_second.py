@@ -31,6 +31,8 @@ from firmware_proto.codec import encode
 from firmware_proto.enums import ConfigKey
 from firmware_proto.header import Flags
 from tilenet.agent import TileAgent
+from tilenet.agent.ports import PortState
+from tilenet.agent.receive import on_error, on_message
 from tilenet.motor_driver import Calibration
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -106,30 +108,26 @@ class HoldDriver:
 class PythonTile:
     """One Python tile agent with only a USB port, driven without an event loop.
 
-    :meth:`feed` hands it one wire frame at loop time ``now`` (s) through its receive
-    path and returns the frames it queued in answer. Works with the agent before and
-    after the firmware-shaped refactor (``boot``/``_feed`` or ``_boot``/``_on_message``).
+    :meth:`feed` hands it one wire frame at loop time ``now`` (s) through the agent's
+    public receive path (``TileAgent.boot``, ``TileAgent.state`` / ``ctx``,
+    :func:`tilenet.agent.receive.on_message` / :func:`~tilenet.agent.receive.on_error`,
+    what the reader task does per decoded item) and returns the frames it queued.
     """
 
     def __init__(self) -> None:
-        self.agent: Any = TileAgent({Port.USB: _NullLink()}, HoldDriver())  # type: ignore[dict-item]
-        boot = getattr(self.agent, "boot", None) or self.agent._boot
-        boot(0.0)
-        state = getattr(self.agent, "state", self.agent)
-        self.usb: Any = state.ports[Port.USB]
+        self.agent = TileAgent({Port.USB: _NullLink()}, HoldDriver())  # type: ignore[dict-item]
+        self.agent.boot(0.0)
+        self.usb: PortState = self.agent.state.ports[Port.USB]
 
     def feed(self, frame: bytes, now: float) -> list[bytes]:
-        feed = getattr(self.agent, "_feed", None)
-        if feed is not None:
-            feed(self.usb, frame, now)
-        else:
-            for item in self.usb.decoder.feed(frame):
-                if isinstance(item, m.Message):
-                    self.agent._on_message(self.usb, item, now)
-                else:
-                    self.agent._on_error(self.usb, item, now)
-        out = list(self.usb.tx_queue)
-        self.usb.tx_queue.clear()
+        ctx, usb = self.agent.ctx, self.usb
+        for item in usb.decoder.feed(frame):
+            if isinstance(item, m.Message):
+                on_message(ctx, item, usb, now)
+            else:
+                on_error(ctx, item, usb, now)
+        out = list(usb.tx_queue)
+        usb.tx_queue.clear()
         return out
 
 
