@@ -29,8 +29,7 @@ tn_reply handle_set_calibration(tn_tile *t, const tn_message *msg, uint8_t port,
     t->calibrated = true;
     t->calibration_persisted = tn_store_save(t);
     /* The joint angles changed meaning: hold where the legs now read. */
-    tn_hold_measured(t, now);
-    for (i = 0; i < 3; ++i) t->target_pose[i] = t->current_pose[i];
+    tn_hold_here(t, now);
     if (!t->calibration_persisted) return tn_refused(TN_NACK_BUSY, 1);
     return tn_answer_none();
 }

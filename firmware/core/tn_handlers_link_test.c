@@ -12,7 +12,7 @@ tn_reply handle_link_disable(tn_tile *t, const tn_message *msg, uint8_t port, ui
     target->disabled = b->disabled;
     if (b->disabled) {
         tn_rx_init(&target->rx);
-        t->neighbours[tn_port_dir(t, b->port)].known = false;
+        tn_neighbours_forget(t, tn_port_dir(t, b->port));
     }
     tn_refresh_links(t, now);
     return tn_answer_none();

@@ -58,8 +58,7 @@ tn_reply handle_hold(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t n
     (void)msg;
     (void)port;
     if (tn_gen_estopped(&t->gen)) return tn_answer_none(); /* holding; the latch stays */
-    tn_hold_measured(t, now);
-    memcpy(t->target_pose, t->current_pose, sizeof t->target_pose);
+    tn_hold_here(t, now);
     t->safe_hold = true;
     tn_announce(t, now);
     return tn_answer_none();
@@ -128,10 +127,7 @@ tn_reply handle_stop(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t n
 {
     (void)msg;
     (void)port;
-    t->pending.active = false;
-    t->staged.active = false; /* §7.3: Stop discards a staged move */
-    tn_gen_hold(&t->gen, now);
-    tn_pose_from_theta(t, tn_gen_target(&t->gen), t->target_pose);
+    tn_stop(t, now); /* §7.3: Stop discards a staged move */
     return tn_answer_none();
 }
 
@@ -139,10 +135,7 @@ tn_reply handle_emergency_stop(tn_tile *t, const tn_message *msg, uint8_t port, 
 {
     (void)msg;
     (void)port;
-    t->pending.active = false;
-    t->staged.active = false;
-    tn_gen_emergency_stop(&t->gen, now);
-    tn_pose_from_theta(t, tn_gen_target(&t->gen), t->target_pose);
+    tn_emergency_stop(t, now);
     return tn_answer_none();
 }
 
@@ -150,8 +143,7 @@ tn_reply handle_resume(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t
 {
     (void)msg;
     (void)port;
-    t->watchdog.latched = false; /* and disarmed until the next Heartbeat */
-    t->watchdog.armed = false;
+    tn_watchdog_resume(&t->watchdog); /* and disarmed until the next Heartbeat */
     if (tn_gen_estopped(&t->gen)) tn_gen_release(&t->gen, now);
     return tn_answer_none();
 }

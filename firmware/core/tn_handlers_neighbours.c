@@ -7,19 +7,16 @@
 tn_reply handle_neighbour_pose(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now)
 {
     const tn_msg_neighbour_pose *b = &msg->body.as.neighbour_pose;
-    tn_neighbour_entry *e;
+    float current[3], target[3];
     if (port == TN_PORT_USB) return tn_answer_none();
     t->ports[port].neighbour = msg->h.src;
-    e = &t->neighbours[tn_port_dir(t, port)];
-    e->known = true;
-    e->address = msg->h.src;
-    e->heard_us = now;
-    e->current[0] = b->delta;
-    e->current[1] = b->phi;
-    e->current[2] = b->r;
-    e->target[0] = b->target_delta;
-    e->target[1] = b->target_phi;
-    e->target[2] = b->target_r;
+    current[0] = b->delta;
+    current[1] = b->phi;
+    current[2] = b->r;
+    target[0] = b->target_delta;
+    target[1] = b->target_phi;
+    target[2] = b->target_r;
+    tn_neighbours_update(t, tn_port_dir(t, port), msg->h.src, current, target, now);
     if (msg->h.src == TN_ADDR_UNASSIGNED && tn_enumerated(t)) tn_assign_neighbour(t, port);
     return tn_answer_none();
 }

@@ -62,7 +62,6 @@ tn_reply handle_heartbeat(tn_tile *t, const tn_message *msg, uint8_t port, uint6
 {
     (void)msg;
     (void)port;
-    t->watchdog.armed = true;
-    t->watchdog.deadline_us = now + t->watchdog.timeout_us;
+    tn_watchdog_feed(&t->watchdog, now);
     return tn_answer_none();
 }

@@ -62,11 +62,15 @@ void tn_assign_neighbour(tn_tile *t, uint8_t port);
 /* network (tn_network.c) */
 uint16_t tn_next_seq(tn_tile *t);
 bool tn_send_on(tn_tile *t, uint8_t port, const tn_header *h, const tn_body *body);
+void tn_send_on_links(tn_tile *t, const tn_header *h, const tn_body *body);
 void tn_originate(tn_tile *t, const tn_header *h, const tn_body *body);
+void tn_forward(tn_tile *t, const tn_header *h, const tn_body *body, uint8_t directions,
+                uint8_t arrival);
 void tn_forward_frame(tn_tile *t, uint8_t *raw, size_t raw_len, uint8_t hops, uint8_t directions,
                       uint8_t arrival);
 void tn_reply_route(tn_tile *t, uint8_t port, bool link_local, const tn_header *h,
                     const tn_body *body);
+void tn_reply_to(tn_tile *t, uint8_t port, const tn_message *request, const tn_body *body);
 tn_header tn_reply_header(const tn_tile *t, const tn_message *request);
 bool tn_port_up(const tn_tile *t, uint8_t port, uint64_t now);
 void tn_refresh_links(tn_tile *t, uint64_t now);
@@ -82,6 +86,9 @@ tn_reply tn_solve_pose(tn_tile *t, float delta, float phi, float r, bool saturat
                        float theta[3], float pose[3], bool *saturated);
 tn_reply tn_check_strain(tn_tile *t, const float pose[3], uint64_t now);
 void tn_hold_measured(tn_tile *t, uint64_t now);
+void tn_hold_here(tn_tile *t, uint64_t now);
+void tn_stop(tn_tile *t, uint64_t now);
+void tn_emergency_stop(tn_tile *t, uint64_t now);
 tn_reply tn_start_move(tn_tile *t, const float theta[3], const float pose[3], uint64_t now,
                        bool saturated);
 void tn_start_committed(tn_tile *t, uint64_t now);
@@ -90,12 +97,37 @@ void tn_apply_variables(tn_tile *t, uint64_t now);
 bool tn_latched(const tn_tile *t);
 void tn_read_measured(tn_tile *t);
 
+/* neighbours (tn_neighbours.c): NeighbourTable update / forget / fresh / violation; the
+ * violation is the first fresh direction the target would strain, or TN_NO_PORT */
+void tn_neighbours_update(tn_tile *t, uint8_t direction, uint16_t address,
+                          const float current[3], const float target[3], uint64_t now);
+void tn_neighbours_forget(tn_tile *t, uint8_t direction);
+bool tn_neighbours_fresh(const tn_tile *t, uint8_t direction, uint64_t now);
+uint8_t tn_neighbours_violation(const tn_tile *t, const float target[3], uint64_t now);
+
 /* reports (tn_reports.c) */
 void tn_state_report(tn_tile *t, tn_body *out);
 void tn_neighbour_report(tn_tile *t, uint64_t now, tn_body *out);
 void tn_send_state(tn_tile *t, uint16_t dst);
 void tn_report_neighbours(tn_tile *t, uint64_t now);
 float tn_start_stream(tn_tile *t, float rate, uint16_t dst, uint64_t now);
+
+/* setpoint loop (tn_setpoint_loop.c): setpoint_loop.tick / housekeeping / watchdog_trip */
+void tn_tick(tn_tile *t, uint64_t now);
+void tn_housekeeping(tn_tile *t, uint64_t now);
+void tn_watchdog_trip(tn_tile *t, uint64_t now);
+
+/* watchdog (tn_watchdog.c): HeartbeatWatchdog */
+bool tn_watchdog_armed(const tn_watchdog *wd);
+void tn_watchdog_feed(tn_watchdog *wd, uint64_t now);
+bool tn_watchdog_check(tn_watchdog *wd, uint64_t now);
+void tn_watchdog_resume(tn_watchdog *wd);
+void tn_watchdog_set_timeout(tn_watchdog *wd, uint32_t timeout_us, uint64_t now);
+
+/* streaming (tn_streaming.c): StreamPacer */
+float tn_stream_start(tn_stream_pacer *s, float rate_hz, float cap_hz, uint64_t now);
+void tn_stream_stop(tn_stream_pacer *s);
+bool tn_stream_due(tn_stream_pacer *s, uint64_t now);
 
 /* persistence (tn_store.c): one record, calibration and configuration */
 void tn_store_load(tn_tile *t);

@@ -92,16 +92,9 @@ tn_reply tn_solve_pose(tn_tile *t, float delta, float phi, float r, bool saturat
 tn_reply tn_check_strain(tn_tile *t, const float pose[3], uint64_t now)
 {
     uint8_t d;
-    float limit = t->array.material_length * (1.0f + t->variables[TN_CFG_STRAIN_MARGIN]);
     if (!tn_enumerated(t)) return tn_answer_none();
-    for (d = 0; d < 4u; ++d) {
-        const tn_neighbour_entry *e = &t->neighbours[d];
-        if (!e->known || now - e->heard_us > t->config.link_timeout_us) continue;
-        if (tn_edge_alpha(&t->array, pose, e->target, d) > limit) {
-            return tn_refused(TN_NACK_STRAIN_LIMIT, d);
-        }
-    }
-    return tn_answer_none();
+    d = tn_neighbours_violation(t, pose, now);
+    return d == TN_NO_PORT ? tn_answer_none() : tn_refused(TN_NACK_STRAIN_LIMIT, d);
 }
 
 void tn_hold_measured(tn_tile *t, uint64_t now)
@@ -117,6 +110,29 @@ void tn_hold_measured(tn_tile *t, uint64_t now)
     t->pending.active = false;
     tn_current_pose_now(t, t->current_pose);
 }
+
+void tn_hold_here(tn_tile *t, uint64_t now)
+{
+    tn_hold_measured(t, now);
+    memcpy(t->target_pose, t->current_pose, sizeof t->target_pose);
+}
+
+/* Motion._brake: discard pending and staged moves, brake to rest (latched or not). */
+static void brake(tn_tile *t, uint64_t now, bool latch)
+{
+    t->pending.active = false;
+    t->staged.active = false;
+    if (latch) {
+        tn_gen_emergency_stop(&t->gen, now);
+    } else {
+        tn_gen_hold(&t->gen, now);
+    }
+    tn_pose_from_theta(t, tn_gen_target(&t->gen), t->target_pose);
+}
+
+void tn_stop(tn_tile *t, uint64_t now) { brake(t, now, false); }
+
+void tn_emergency_stop(tn_tile *t, uint64_t now) { brake(t, now, true); }
 
 tn_reply tn_start_move(tn_tile *t, const float theta[3], const float pose[3], uint64_t now,
                        bool saturated)
@@ -146,7 +162,6 @@ void tn_announce(tn_tile *t, uint64_t now)
     tn_header h;
     tn_body b;
     float cur[3];
-    uint8_t p;
     (void)now;
     tn_current_pose_now(t, cur);
     memset(&h, 0, sizeof h);
@@ -161,7 +176,7 @@ void tn_announce(tn_tile *t, uint64_t now)
     b.as.neighbour_pose.target_delta = t->target_pose[0];
     b.as.neighbour_pose.target_phi = t->target_pose[1];
     b.as.neighbour_pose.target_r = t->target_pose[2];
-    for (p = 0; p < 4u; ++p) (void)tn_send_on(t, p, &h, &b);
+    tn_send_on_links(t, &h, &b);
 }
 
 void tn_apply_variables(tn_tile *t, uint64_t now)
@@ -171,7 +186,6 @@ void tn_apply_variables(tn_tile *t, uint64_t now)
     t->geometry.theta_max = v[TN_CFG_THETA_MAX];
     t->gen.vel_max = v[TN_CFG_VEL_MAX];
     t->gen.acc_max = v[TN_CFG_ACC_MAX];
-    t->watchdog.timeout_us = (uint32_t)(v[TN_CFG_HEARTBEAT_TIMEOUT] * 1e6f);
-    if (t->watchdog.armed) t->watchdog.deadline_us = now + t->watchdog.timeout_us;
+    tn_watchdog_set_timeout(&t->watchdog, (uint32_t)(v[TN_CFG_HEARTBEAT_TIMEOUT] * 1e6f), now);
     t->period_us = (uint32_t)(1e6f / v[TN_CFG_SETPOINT_RATE] + 0.5f);
 }

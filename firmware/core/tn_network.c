@@ -80,11 +80,24 @@ void tn_forward_frame(tn_tile *t, uint8_t *raw, size_t raw_len, uint8_t hops, ui
     t->counters.forwarded += 1u;
 }
 
-static void forward_message(tn_tile *t, const tn_header *h, const tn_body *body, uint8_t dirs)
+void tn_send_on_links(tn_tile *t, const tn_header *h, const tn_body *body)
+{
+    uint8_t frame[TN_MAX_FRAME_WIRE_BYTES];
+    tn_header hh = *h;
+    size_t n;
+    uint8_t p;
+    hh.hops = (uint8_t)(hh.hops + 1u); /* encoded once, as it leaves on a link */
+    n = tn_encode(&hh, body, frame, sizeof frame);
+    if (n == 0) return;
+    for (p = 0; p < 4u; ++p) (void)write_frame(t, p, frame, n);
+}
+
+void tn_forward(tn_tile *t, const tn_header *h, const tn_body *body, uint8_t directions,
+                uint8_t arrival)
 {
     uint8_t raw[TN_MAX_DECODED_BYTES];
     size_t n = tn_encode_raw(h, body, raw, sizeof raw);
-    if (n > 0) tn_forward_frame(t, raw, n, h->hops, dirs, TN_NO_PORT);
+    if (n > 0) tn_forward_frame(t, raw, n, h->hops, directions, arrival);
 }
 
 void tn_originate(tn_tile *t, const tn_header *h, const tn_body *body)
@@ -95,7 +108,7 @@ void tn_originate(tn_tile *t, const tn_header *h, const tn_body *body)
         t->counters.route_drops += 1u;
         return;
     }
-    forward_message(t, h, body, d.forward);
+    tn_forward(t, h, body, d.forward, TN_NO_PORT);
 }
 
 tn_header tn_reply_header(const tn_tile *t, const tn_message *request)
@@ -120,10 +133,16 @@ void tn_reply_route(tn_tile *t, uint8_t port, bool link_local, const tn_header *
     }
     d = tn_route(&t->route, h->dst, h->hops, h->hop_limit, TN_NO_PORT);
     if (d.forward) {
-        forward_message(t, h, body, d.forward);
+        tn_forward(t, h, body, d.forward, TN_NO_PORT);
     } else if (!d.deliver) {
         (void)tn_send_on(t, port, h, body); /* unroutable: the arrival port is the way back */
     }
+}
+
+void tn_reply_to(tn_tile *t, uint8_t port, const tn_message *request, const tn_body *body)
+{
+    tn_header h = tn_reply_header(t, request);
+    tn_reply_route(t, port, request->h.dst == TN_ADDR_LOCAL, &h, body);
 }
 
 bool tn_port_up(const tn_tile *t, uint8_t port, uint64_t now)

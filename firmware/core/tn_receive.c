@@ -38,12 +38,6 @@ static void nack_body(tn_body *b, uint8_t type, uint8_t code, uint8_t hops, uint
     b->as.nack.detail = detail;
 }
 
-static void reply(tn_tile *t, uint8_t port, const tn_message *request, const tn_body *body)
-{
-    tn_header h = tn_reply_header(t, request);
-    tn_reply_route(t, port, request->h.dst == TN_ADDR_LOCAL, &h, body);
-}
-
 /* The answer the flag rule gives an executed request (firmware_proto.contract), into
  * `out`; false = no answer. A unicast request with ACK_REQUESTED gets its typed reply or an
  * Ack; one without gets none unless it is a query; a broadcast is never answered. */
@@ -109,7 +103,7 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
             t->counters.duplicates += 1u;
             if (e->reply_type != 0u && tn_body_decode(e->reply_type, e->reply, e->reply_len,
                                                       &answer)) {
-                reply(t, port, msg, &answer);
+                tn_reply_to(t, port, msg, &answer);
             }
             return;
         }
@@ -121,7 +115,7 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
         tn_reply_cache_store(&t->replies, msg->h.src, msg->h.seq, msg->h.type, crc, now_ms(now),
                              n > 0 ? answer.type : 0u, bytes, (uint32_t)n);
     }
-    if (answered) reply(t, port, msg, &answer);
+    if (answered) tn_reply_to(t, port, msg, &answer);
 }
 
 static void drop(tn_tile *t, uint8_t port, const tn_message *msg, uint8_t reason)

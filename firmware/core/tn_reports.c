@@ -106,19 +106,8 @@ float tn_start_stream(tn_tile *t, float rate, uint16_t dst, uint64_t now)
     float frames_per_s = t->variables[TN_CFG_LINK_BAUD] /
                          (float)(TN_STATE_REPORT_WIRE_BYTES * TN_BITS_PER_BYTE);
     float cap = t->config.stream_share * frames_per_s / (float)(tiles ? tiles : 1024u);
-    float granted = rate < cap ? rate : cap;
-    tn_stream_pacer *s = &t->stream;
-    if (!(granted > 0.0f)) {
-        s->active = false;
-        s->granted_hz = 0.0f;
-        t->variables[TN_CFG_STREAM_RATE] = 0.0f;
-        return 0.0f;
-    }
-    s->active = true;
-    s->dst = dst;
-    s->granted_hz = granted;
-    s->period_us = (uint32_t)(1e6f / granted + 0.5f);
-    s->next_due_us = now;
+    float granted = tn_stream_start(&t->stream, rate, cap, now);
+    t->stream.dst = dst;
     t->variables[TN_CFG_STREAM_RATE] = granted;
     return granted;
 }

@@ -18,17 +18,13 @@ static void command_motors(tn_tile *t)
     t->hal->motor_command(t->hal->ctx, shaft, vel);
 }
 
-static void watchdog_trip(tn_tile *t, uint64_t now)
+void tn_watchdog_trip(tn_tile *t, uint64_t now)
 {
-    if (!tn_gen_estopped(&t->gen)) {
-        int i;
-        tn_hold_measured(t, now);
-        for (i = 0; i < 3; ++i) t->target_pose[i] = t->current_pose[i];
-    }
+    if (!tn_gen_estopped(&t->gen)) tn_hold_here(t, now);
     t->safe_hold = true;
 }
 
-static void housekeeping(tn_tile *t, uint64_t now)
+void tn_housekeeping(tn_tile *t, uint64_t now)
 {
     t->next_housekeeping_us = now + t->config.neighbour_period_us;
     tn_refresh_links(t, now);
@@ -36,26 +32,15 @@ static void housekeeping(tn_tile *t, uint64_t now)
     if (now >= t->next_link_state_us) tn_send_link_state(t, now);
 }
 
-void tn_tile_tick(tn_tile *t, uint64_t now)
+void tn_tick(tn_tile *t, uint64_t now)
 {
-    tn_watchdog *wd = &t->watchdog;
-    tn_stream_pacer *s = &t->stream;
     if (t->pending.active && now >= t->pending.start_us) tn_start_committed(t, now);
     tn_gen_tick(&t->gen, now, &t->setpoint);
     t->have_setpoint = true;
     command_motors(t);
     tn_read_measured(t);
     t->counters.ticks += 1u;
-    if (wd->armed && !wd->latched && now >= wd->deadline_us) {
-        wd->latched = true; /* and disarmed: after Resume the next heartbeat arms it */
-        wd->armed = false;
-        wd->trips += 1u;
-        watchdog_trip(t, now);
-    }
-    if (now >= t->next_housekeeping_us) housekeeping(t, now);
-    if (s->active && now >= s->next_due_us) {
-        uint64_t next = s->next_due_us + s->period_us;
-        s->next_due_us = next <= now ? now + s->period_us : next; /* behind: skip, no burst */
-        tn_send_state(t, s->dst);
-    }
+    if (tn_watchdog_check(&t->watchdog, now)) tn_watchdog_trip(t, now);
+    if (now >= t->next_housekeeping_us) tn_housekeeping(t, now);
+    if (tn_stream_due(&t->stream, now)) tn_send_state(t, t->stream.dst);
 }

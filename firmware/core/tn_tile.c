@@ -52,8 +52,7 @@ void tn_tile_init(tn_tile *t, const tn_hal *hal, const tn_tile_config *cfg,
     t->variables[TN_CFG_THETA_MAX] = t->geometry.theta_max;
     tn_store_load(t);
     tn_apply_variables(t, now_us);
-    tn_hold_measured(t, now_us);
-    memcpy(t->target_pose, t->current_pose, sizeof t->target_pose);
+    tn_hold_here(t, now_us);
     t->next_tick_us = now_us + t->period_us;
     t->next_housekeeping_us = now_us;
 }
@@ -100,9 +99,11 @@ void tn_tile_poll(tn_tile *t)
         /* Absolute deadlines; more than one period late re-anchors (no burst). */
         t->next_tick_us += t->period_us;
         if (now >= t->next_tick_us) t->next_tick_us = now + t->period_us;
-        tn_tile_tick(t, now);
+        tn_tick(t, now);
     }
 }
+
+void tn_tile_tick(tn_tile *t, uint64_t now_us) { tn_tick(t, now_us); }
 
 void tn_tile_final_hold(tn_tile *t, uint64_t now_us)
 {
