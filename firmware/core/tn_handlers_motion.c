@@ -145,5 +145,10 @@ tn_reply handle_resume(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t
     (void)port;
     tn_watchdog_resume(&t->watchdog); /* and disarmed until the next Heartbeat */
     if (tn_gen_estopped(&t->gen)) tn_gen_release(&t->gen, now);
+    if (t->motor.fault) {
+        float reading[3];
+        tn_read_encoders(t, reading);
+        if (tn_motor_watch_resume(&t->motor, reading, now)) tn_hold_here(t, now);
+    }
     return tn_answer_none();
 }

@@ -96,6 +96,7 @@ void tn_announce(tn_tile *t, uint64_t now);
 void tn_apply_variables(tn_tile *t, uint64_t now);
 bool tn_latched(const tn_tile *t);
 void tn_read_measured(tn_tile *t);
+void tn_read_encoders(tn_tile *t, float reading[3]);
 
 /* neighbours (tn_neighbours.c): NeighbourTable update / forget / fresh / violation; the
  * violation is the first fresh direction the target would strain, or TN_NO_PORT */
@@ -116,6 +117,7 @@ float tn_start_stream(tn_tile *t, float rate, uint16_t dst, uint64_t now);
 void tn_tick(tn_tile *t, uint64_t now);
 void tn_housekeeping(tn_tile *t, uint64_t now);
 void tn_watchdog_trip(tn_tile *t, uint64_t now);
+void tn_motor_fault_trip(tn_tile *t, uint64_t now);
 
 /* watchdog (tn_watchdog.c): HeartbeatWatchdog */
 bool tn_watchdog_armed(const tn_watchdog *wd);

@@ -37,19 +37,27 @@ void tn_pose_from_theta(const tn_tile *t, const float theta[3], float pose[3])
     pose[2] = clampf(r, 0.0f, 500.0f);
 }
 
-void tn_read_measured(tn_tile *t)
+void tn_read_encoders(tn_tile *t, float reading[3])
 {
     uint16_t counts[3];
+    uint8_t invalid;
     int i;
-    t->hal->encoder_read(t->hal->ctx, counts);
+    invalid = t->hal->encoder_read(t->hal->ctx, counts);
     for (i = 0; i < 3; ++i) {
         int32_t diff = (int32_t)counts[i] - (int32_t)t->calibration.zero[i];
         diff = ((diff % (int32_t)TN_ENCODER_COUNTS) + (int32_t)TN_ENCODER_COUNTS) %
                (int32_t)TN_ENCODER_COUNTS;
         if (diff >= (int32_t)(TN_ENCODER_COUNTS / 2u)) diff -= (int32_t)TN_ENCODER_COUNTS;
         if (t->calibration.reversed[i]) diff = -diff;
-        t->measured[i] = (float)diff * (TWO_PI_F / (float)TN_ENCODER_COUNTS);
+        reading[i] = (invalid & (1u << i)) ? NAN : (float)diff * (TWO_PI_F / (float)TN_ENCODER_COUNTS);
     }
+}
+
+void tn_read_measured(tn_tile *t)
+{
+    float reading[3];
+    tn_read_encoders(t, reading);
+    if (tn_readings_valid(reading)) memcpy(t->measured, reading, sizeof t->measured);
 }
 
 void tn_current_pose_now(tn_tile *t, float pose[3])
@@ -60,7 +68,7 @@ void tn_current_pose_now(tn_tile *t, float pose[3])
 
 bool tn_latched(const tn_tile *t)
 {
-    return t->watchdog.latched || tn_gen_estopped(&t->gen);
+    return t->watchdog.latched || t->motor.fault != 0u || tn_gen_estopped(&t->gen);
 }
 
 tn_reply tn_solve_pose(tn_tile *t, float delta, float phi, float r, bool saturate,
@@ -101,7 +109,8 @@ void tn_hold_measured(tn_tile *t, uint64_t now)
 {
     float theta0[3];
     int i;
-    tn_read_measured(t);
+    tn_read_measured(t); /* an invalid reading is not held: the last valid one is */
+    tn_motor_watch_rebase(&t->motor, t->measured, now);
     for (i = 0; i < 3; ++i) {
         theta0[i] = clampf(t->measured[i], t->geometry.theta_min, t->geometry.theta_max);
     }

@@ -14,7 +14,7 @@ static float clip_pi(float x)
 static uint8_t mode_of(const tn_tile *t)
 {
     if (tn_gen_estopped(&t->gen)) return TN_MODE_ESTOP;
-    if (t->watchdog.latched || t->safe_hold) return TN_MODE_SAFE_HOLD;
+    if (t->watchdog.latched || t->safe_hold || t->motor.fault) return TN_MODE_SAFE_HOLD;
     if (t->gen.mode == TN_GEN_VIBRATE) return TN_MODE_VIBRATING;
     if (t->have_setpoint && t->setpoint.moving) return TN_MODE_MOVING;
     return TN_MODE_IDLE;

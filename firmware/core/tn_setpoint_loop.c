@@ -2,6 +2,8 @@
  * time has come, tick the generator, command the motors, read the encoders, check the
  * watchdog, do the housekeeping (link liveness, NeighbourPose, LinkState) and send a
  * due state-stream frame. */
+#include <string.h>
+
 #include "tn_internal.h"
 
 static void command_motors(tn_tile *t)
@@ -24,6 +26,29 @@ void tn_watchdog_trip(tn_tile *t, uint64_t now)
     t->safe_hold = true;
 }
 
+void tn_motor_fault_trip(tn_tile *t, uint64_t now)
+{
+    t->staged.active = false;
+    if (!tn_gen_estopped(&t->gen)) tn_hold_here(t, now);
+    t->safe_hold = true;
+}
+
+/* Read the encoders and apply the motor fault rules; a valid reading becomes measured. */
+static void read_and_check(tn_tile *t, uint64_t now)
+{
+    float reading[3];
+    tn_read_encoders(t, reading);
+    if (!t->motor.fault) {
+        if (tn_motor_watch_check(&t->motor, t->setpoint.theta, reading, now, true)) {
+            tn_motor_fault_trip(t, now);
+        } else {
+            memcpy(t->measured, reading, sizeof t->measured);
+        }
+    } else if (tn_readings_valid(reading)) {
+        memcpy(t->measured, reading, sizeof t->measured);
+    }
+}
+
 void tn_housekeeping(tn_tile *t, uint64_t now)
 {
     t->next_housekeeping_us = now + t->config.neighbour_period_us;
@@ -38,7 +63,7 @@ void tn_tick(tn_tile *t, uint64_t now)
     tn_gen_tick(&t->gen, now, &t->setpoint);
     t->have_setpoint = true;
     command_motors(t);
-    tn_read_measured(t);
+    read_and_check(t, now);
     t->counters.ticks += 1u;
     if (tn_watchdog_check(&t->watchdog, now)) tn_watchdog_trip(t, now);
     if (now >= t->next_housekeeping_us) tn_housekeeping(t, now);

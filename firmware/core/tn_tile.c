@@ -34,6 +34,7 @@ void tn_tile_init(tn_tile *t, const tn_hal *hal, const tn_tile_config *cfg,
     uint8_t p;
     uint32_t k;
     memset(t, 0, sizeof *t);
+    tn_motor_watch_init(&t->motor);
     t->hal = hal;
     t->config = *cfg;
     t->array = *array;

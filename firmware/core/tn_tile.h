@@ -22,6 +22,7 @@
 #include "generated/tn_catalogue.h"
 #include "tn_frame.h"
 #include "tn_kinematics.h"
+#include "tn_motor_faults.h"
 #include "tn_reply_cache.h"
 #include "tn_route.h"
 #include "tn_setpoints.h"
@@ -37,8 +38,9 @@ typedef struct {
     /* Motor angle loops: shaft angle targets (rad, multi-turn) and velocity feed-forward
      * (rad/s), calibration already applied by the core. */
     void (*motor_command)(void *ctx, const float shaft_angle[3], const float shaft_velocity[3]);
-    /* 14-bit single-turn encoder counts (AS5048A), 0..16383. */
-    void (*encoder_read)(void *ctx, uint16_t counts[3]);
+    /* 14-bit single-turn encoder counts (AS5048A), 0..16383. Returns a bit per leg whose
+     * reading is invalid (the sensor's error flag, a parity error), 0 when all are good. */
+    uint8_t (*encoder_read)(void *ctx, uint16_t counts[3]);
     /* Persistent storage of one record (calibration and configuration); load returns
      * false when nothing valid is stored, save false when it could not be made durable. */
     bool (*store_load)(void *ctx, uint8_t *buf, size_t len);
@@ -161,6 +163,7 @@ typedef struct {
     tn_staged staged;
     tn_pending_start pending;
     tn_watchdog watchdog;
+    tn_motor_watch motor; /* encoder / stall detection and its latch */
     tn_stream_pacer stream;
     /* the loop */
     uint32_t period_us;

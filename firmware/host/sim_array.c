@@ -97,7 +97,9 @@ static void motor_advance(sim_tile *s, uint64_t now)
     while (s->motor_t + MOTOR_SUBSTEP_US <= now) {
         int i;
         for (i = 0; i < 3; ++i) {
-            float w = MOTOR_P * (s->target[i] - s->shaft[i]) + s->feedforward[i];
+            float w;
+            if (s->fault[i] == SIM_FAULT_STALL) continue; /* jammed where it is */
+            w = MOTOR_P * (s->target[i] - s->shaft[i]) + s->feedforward[i];
             if (w > MOTOR_VLIMIT) w = MOTOR_VLIMIT;
             if (w < -MOTOR_VLIMIT) w = -MOTOR_VLIMIT;
             s->shaft[i] += w * ((float)MOTOR_SUBSTEP_US * 1e-6f);
@@ -114,17 +116,21 @@ static void hal_motor_command(void *ctx, const float shaft[3], const float veloc
     memcpy(s->feedforward, velocity, sizeof s->feedforward);
 }
 
-static void hal_encoder_read(void *ctx, uint16_t counts[3])
+static uint8_t hal_encoder_read(void *ctx, uint16_t counts[3])
 {
     sim_tile *s = ctx;
+    uint8_t invalid = 0;
     int i;
     motor_advance(s, s->array->now);
     for (i = 0; i < 3; ++i) {
         long c = (long)floorf(s->shaft[i] / LSB);
         c %= (long)TN_ENCODER_COUNTS;
         if (c < 0) c += (long)TN_ENCODER_COUNTS;
+        if (s->fault[i] == SIM_FAULT_ENCODER_JUMP) c = (c + (long)(TN_ENCODER_COUNTS / 4u)) % (long)TN_ENCODER_COUNTS;
         counts[i] = (uint16_t)c;
+        if (s->fault[i] == SIM_FAULT_ENCODER_INVALID) invalid = (uint8_t)(invalid | (1u << i));
     }
+    return invalid;
 }
 
 static bool hal_store_load(void *ctx, uint8_t *buf, size_t len)

@@ -31,6 +31,12 @@ typedef struct {
 
 typedef struct sim_array sim_array;
 
+/* Faults the simulated legs can be made to show (MotorFaultKind's values). */
+#define SIM_FAULT_NONE 0u
+#define SIM_FAULT_ENCODER_INVALID 1u /* the encoder's error flag is set */
+#define SIM_FAULT_ENCODER_JUMP 2u    /* the reading jumps by a quarter turn and stays offset */
+#define SIM_FAULT_STALL 3u           /* the leg stops following its commands */
+
 typedef struct {
     sim_array *array;
     int row, col;
@@ -41,6 +47,7 @@ typedef struct {
     float target[3];      /* commanded shaft angle, rad */
     float feedforward[3]; /* rad/s */
     uint64_t motor_t;     /* µs, motor state time */
+    uint8_t fault[3];     /* injected per leg: SIM_FAULT_* */
     uint8_t store[64];
     bool stored;
 } sim_tile;

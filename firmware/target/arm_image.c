@@ -46,10 +46,11 @@ static void board_motor(void *ctx, const float shaft[3], const float velocity[3]
     (void)velocity;
 }
 
-static void board_encoders(void *ctx, uint16_t counts[3])
+static uint8_t board_encoders(void *ctx, uint16_t counts[3])
 {
     (void)ctx;
     counts[0] = counts[1] = counts[2] = 3640u; /* ≈ 80°: inside the limits */
+    return 0u;
 }
 
 static bool board_load(void *ctx, uint8_t *buf, size_t len)

@@ -45,10 +45,11 @@ static void hal_motor(void *ctx, const float s[3], const float v[3])
     (void)v;
 }
 
-static void hal_encoders(void *ctx, uint16_t counts[3])
+static uint8_t hal_encoders(void *ctx, uint16_t counts[3])
 {
     (void)ctx;
     counts[0] = counts[1] = counts[2] = 1820; /* 40°: the neutral pose */
+    return 0u;
 }
 
 static bool hal_load(void *ctx, uint8_t *buf, size_t len)

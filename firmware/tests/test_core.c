@@ -7,6 +7,7 @@
 #include "../core/tn_cobs.h"
 #include "../core/tn_crc32.h"
 #include "../core/tn_frame.h"
+#include "../core/tn_motor_faults.h"
 #include "../core/tn_msgpack.h"
 #include "../core/tn_reply_cache.h"
 #include "../core/tn_trajectory.h"
@@ -179,6 +180,59 @@ static void test_reply_cache_replays_only_the_same_request(void)
     CHECK(sizeof(tn_reply_entry) <= 40u);
 }
 
+/* MotorWatch: an invalid reading or a jump beyond ω·dt + slack latches ENCODER at once; a
+ * following error beyond 0.1 rad latches MOTOR only after 0.2 s, and not when unpowered;
+ * Resume clears ENCODER only with valid readings, MOTOR always. */
+static void test_motor_watch_rules(void)
+{
+    tn_motor_watch w;
+    float cmd[3] = {0.5f, 0.5f, 0.5f}, rd[3] = {0.5f, 0.5f, 0.5f};
+    uint64_t t = 1000000u;
+    tn_motor_watch_init(&w);
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t, true) == 0u);
+    rd[1] = 0.5f + 40.0f * 0.004f; /* exactly ω·dt: within the bound (slack 2 counts) */
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 4000u, true) == 0u);
+    rd[1] = 0.5f + 40.0f * 0.004f + 0.17f; /* a jump */
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 8000u, true) == TN_FAULT_ENCODER);
+    CHECK(w.fault == TN_FAULT_ENCODER && w.joint == 1u && w.trips == 1u);
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 12000u, true) == 0u); /* latched: no re-check */
+    rd[2] = NAN;
+    CHECK(!tn_motor_watch_resume(&w, rd, t + 16000u) && w.fault == TN_FAULT_ENCODER);
+    rd[1] = rd[2] = 0.5f;
+    CHECK(tn_motor_watch_resume(&w, rd, t + 20000u) && w.fault == 0u && w.joint == TN_NO_JOINT);
+    rd[0] = NAN;
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 24000u, true) == TN_FAULT_ENCODER);
+    rd[0] = 0.5f;
+    CHECK(tn_motor_watch_resume(&w, rd, t + 28000u));
+    /* stall: leg 0 commanded 0.2 rad away and not moving */
+    cmd[0] = 0.7f;
+    t += 40000u;
+    {
+        uint32_t k;
+        for (k = 0; k < 50u; ++k) { /* 0.196 s over the bound: no trip yet */
+            CHECK(tn_motor_watch_check(&w, cmd, rd, t + k * 4000u, true) == 0u);
+        }
+        CHECK(tn_motor_watch_check(&w, cmd, rd, t + 50u * 4000u, true) == TN_FAULT_MOTOR);
+        CHECK(w.joint == 0u);
+        CHECK(tn_motor_watch_resume(&w, rd, t + 51u * 4000u) && w.fault == 0u);
+        t += 52u * 4000u;
+        for (k = 0; k <= 60u; ++k) { /* unpowered: never a stall */
+            CHECK(tn_motor_watch_check(&w, cmd, rd, t + k * 4000u, false) == 0u);
+        }
+    }
+    /* a transient excursion shorter than 0.2 s does not trip */
+    tn_motor_watch_init(&w);
+    cmd[0] = 0.5f;
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t, true) == 0u);
+    cmd[0] = 0.7f;
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 4000u, true) == 0u);
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 150000u, true) == 0u);
+    cmd[0] = 0.5f;
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 154000u, true) == 0u);
+    cmd[0] = 0.7f;
+    CHECK(tn_motor_watch_check(&w, cmd, rd, t + 300000u, true) == 0u);
+}
+
 int main(void)
 {
     test_crc_check_value();
@@ -189,6 +243,7 @@ int main(void)
     test_trajectory_arrives_synchronised_within_limits();
     test_flood_filter_window_and_capacity();
     test_reply_cache_replays_only_the_same_request();
+    test_motor_watch_rules();
     printf("%u passed, %u failed\n", passed, failed);
     return failed == 0 ? 0 : 1;
 }

@@ -85,12 +85,15 @@ void board_motor_command(void *, const float shaft[3], const float velocity[3])
     }
 }
 
-void board_encoder_read(void *, uint16_t counts[3])
+/* SimpleFOC's MagneticSensorSPI does not expose the AS5048A error flag: no reading is
+ * reported invalid here, and the core's jump and stall rules still apply. */
+uint8_t board_encoder_read(void *, uint16_t counts[3])
 {
     for (int i = 0; i < 3; ++i) {
         float turn = sensors[i].getMechanicalAngle() / kTwoPi; /* [0, 1) of a turn */
         counts[i] = (uint16_t)((uint32_t)(turn * (float)TN_ENCODER_COUNTS) % TN_ENCODER_COUNTS);
     }
+    return 0u;
 }
 
 bool board_store_load(void *, uint8_t *buf, size_t len)
