@@ -4,11 +4,14 @@
 
 #include "tn_internal.h"
 
-static void take_identity(tn_tile *t, uint16_t address, uint8_t yaw, uint16_t root, uint8_t rows,
-                          uint8_t cols, uint64_t now)
+/* Become `address` with mounting `yaw` under (root, epoch) in a rows × cols grid (0 =
+ * unknown), dropping the old identity's neighbour table and link states. */
+static void take_identity(tn_tile *t, uint16_t address, uint8_t yaw, uint16_t root,
+                          uint32_t epoch, uint8_t rows, uint8_t cols, uint64_t now)
 {
     t->address = address;
     t->yaw = yaw;
+    t->epoch = epoch;
     memset(t->neighbours, 0, sizeof t->neighbours); /* filed by directions the yaw defined */
     t->route.me = address;
     t->route.root = root;
@@ -38,6 +41,7 @@ static void send_assign_on(tn_tile *t, uint8_t port, uint8_t depth)
     b.as.assign.rows = t->route.rows;
     b.as.assign.cols = t->route.cols;
     b.as.assign.depth = depth;
+    b.as.assign.epoch = t->epoch;
     (void)tn_send_on(t, port, &h, &b);
 }
 
@@ -67,7 +71,7 @@ tn_reply handle_enumerate(tn_tile *t, const tn_message *msg, uint8_t port, uint6
     address = (uint16_t)((b->row << 8) | b->col);
     t->host_attached = port == TN_PORT_USB;
     for (p = 0; p < 4u; ++p) t->ports[p].miswired = false;
-    take_identity(t, address, b->yaw, address, b->rows, b->cols, now);
+    take_identity(t, address, b->yaw, address, b->epoch, b->rows, b->cols, now);
     send_assigns(t, TN_NO_PORT, 1);
     tn_report_neighbours(t, now);
     return tn_answer_none();
@@ -95,11 +99,12 @@ tn_reply handle_assign(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t
         return tn_refused(TN_NACK_BAD_VALUE, 0);
     }
     address = (uint16_t)((row << 8) | col);
-    if (!tn_enumerated(t) || b->root != t->route.root) {
-        /* First assignment, or a re-enumeration from another root (§7.4): take it. */
+    if (!tn_enumerated(t) || b->root != t->route.root || b->epoch != t->epoch) {
+        /* First assignment, or another enumeration (root or epoch differs, §7.4.4):
+         * drop the old identity, take this one and report again. */
         for (p = 0; p < 4u; ++p) t->ports[p].miswired = false;
         t->host_attached = false;
-        take_identity(t, address, yaw, b->root, b->rows, b->cols, now);
+        take_identity(t, address, yaw, b->root, b->epoch, b->rows, b->cols, now);
         send_assigns(t, port, (uint32_t)b->depth + 1u);
         tn_report_neighbours(t, now);
     } else if (address != t->address || yaw != t->yaw) {

@@ -142,6 +142,7 @@ typedef struct {
     /* identity, learned at enumeration */
     uint16_t address;
     uint8_t yaw;
+    uint32_t epoch; /* enumeration epoch of the assignment held (with route.root), §7.4.4 */
     bool host_attached;
     tn_route_context route;
     uint16_t seq;

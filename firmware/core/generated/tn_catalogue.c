@@ -67,7 +67,7 @@ static bool tn_is_nack_code(uint32_t v)
 static bool dec_enumerate(tn_mp_reader *r, tn_msg_enumerate *m)
 {
     uint32_t u;
-    if (!tn_mp_get_array(r, 5u)) return false;
+    if (!tn_mp_get_array(r, 6u)) return false;
     if (!tn_mp_get_uint(r, &u, 0u, 254u)) return false;
     m->row = (uint8_t)u;
     if (!tn_mp_get_uint(r, &u, 0u, 254u)) return false;
@@ -78,23 +78,26 @@ static bool dec_enumerate(tn_mp_reader *r, tn_msg_enumerate *m)
     m->rows = (uint8_t)u;
     if (!tn_mp_get_uint(r, &u, 0u, 255u)) return false;
     m->cols = (uint8_t)u;
+    if (!tn_mp_get_uint(r, &u, 0u, 4294967295u)) return false;
+    m->epoch = (uint32_t)u;
     return true;
 }
 
 static void enc_enumerate(tn_mp_writer *w, const tn_msg_enumerate *m)
 {
-    tn_mp_put_array(w, 5u);
+    tn_mp_put_array(w, 6u);
     tn_mp_put_uint(w, m->row);
     tn_mp_put_uint(w, m->col);
     tn_mp_put_uint(w, m->yaw);
     tn_mp_put_uint(w, m->rows);
     tn_mp_put_uint(w, m->cols);
+    tn_mp_put_uint(w, m->epoch);
 }
 
 static bool dec_assign(tn_mp_reader *r, tn_msg_assign *m)
 {
     uint32_t u;
-    if (!tn_mp_get_array(r, 6u)) return false;
+    if (!tn_mp_get_array(r, 7u)) return false;
     if (!tn_mp_get_uint(r, &u, 0u, 255u) || !tn_is_assign_direction(u)) return false;
     m->direction = (uint8_t)u;
     if (!tn_mp_get_uint(r, &u, 0u, 3u)) return false;
@@ -107,18 +110,21 @@ static bool dec_assign(tn_mp_reader *r, tn_msg_assign *m)
     m->cols = (uint8_t)u;
     if (!tn_mp_get_uint(r, &u, 0u, 255u)) return false;
     m->depth = (uint8_t)u;
+    if (!tn_mp_get_uint(r, &u, 0u, 4294967295u)) return false;
+    m->epoch = (uint32_t)u;
     return true;
 }
 
 static void enc_assign(tn_mp_writer *w, const tn_msg_assign *m)
 {
-    tn_mp_put_array(w, 6u);
+    tn_mp_put_array(w, 7u);
     tn_mp_put_uint(w, m->direction);
     tn_mp_put_uint(w, m->sender_port);
     tn_mp_put_uint(w, m->root);
     tn_mp_put_uint(w, m->rows);
     tn_mp_put_uint(w, m->cols);
     tn_mp_put_uint(w, m->depth);
+    tn_mp_put_uint(w, m->epoch);
 }
 
 static bool dec_neighbour_report(tn_mp_reader *r, tn_msg_neighbour_report *m)
@@ -597,8 +603,8 @@ const tn_config_spec tn_config_specs[TN_CFG_COUNT + 1u] = {
 };
 
 static const tn_type_info type_infos[TN_N_TYPES] = {
-    {TN_TYPE_ENUMERATE, TN_SCHEMA_ENUMERATE, 5u, TN_ROLE_REQUEST, 0u, false, false, true, false, "Enumerate"},
-    {TN_TYPE_ASSIGN, TN_SCHEMA_ASSIGN, 6u, TN_ROLE_REQUEST, 0u, false, false, true, false, "Assign"},
+    {TN_TYPE_ENUMERATE, TN_SCHEMA_ENUMERATE, 6u, TN_ROLE_REQUEST, 0u, false, false, true, false, "Enumerate"},
+    {TN_TYPE_ASSIGN, TN_SCHEMA_ASSIGN, 7u, TN_ROLE_REQUEST, 0u, false, false, true, false, "Assign"},
     {TN_TYPE_GET_NEIGHBOURS, TN_SCHEMA_GET_NEIGHBOURS, 0u, TN_ROLE_REQUEST, TN_TYPE_NEIGHBOUR_REPORT, true, false, true, false, "GetNeighbours"},
     {TN_TYPE_NEIGHBOUR_REPORT, TN_SCHEMA_NEIGHBOUR_REPORT, 5u, TN_ROLE_REPLY, 0u, false, false, false, false, "NeighbourReport"},
     {TN_TYPE_PING, TN_SCHEMA_PING, 1u, TN_ROLE_REQUEST, TN_TYPE_PONG, true, false, true, false, "Ping"},

@@ -9,7 +9,7 @@
 
 /* ---- protocol constants (firmware_proto.header, constants, codec) ---- */
 #define TN_PROTOCOL_VERSION 1u
-#define TN_SCHEMA_FINGERPRINT 0xF3558808u
+#define TN_SCHEMA_FINGERPRINT 0x7736CF5Au
 #define TN_HEADER_SIZE 12u
 #define TN_CRC_SIZE 4u
 #define TN_CRC_CHECK_VALUE 0xCBF43926u
@@ -107,9 +107,9 @@
 
 /* ---- message type ids and schema tags (docs/protocol.md §14.1) ---- */
 #define TN_TYPE_ENUMERATE 0x01u
-#define TN_SCHEMA_ENUMERATE 0xD3u
+#define TN_SCHEMA_ENUMERATE 0x8Fu
 #define TN_TYPE_ASSIGN 0x02u
-#define TN_SCHEMA_ASSIGN 0x79u
+#define TN_SCHEMA_ASSIGN 0x4Au
 #define TN_TYPE_GET_NEIGHBOURS 0x03u
 #define TN_SCHEMA_GET_NEIGHBOURS 0xE3u
 #define TN_TYPE_NEIGHBOUR_REPORT 0x04u
@@ -182,6 +182,7 @@ typedef struct {
     uint8_t yaw; /* quarter turns, 0..3 */
     uint8_t rows; /* -, 0..255 */
     uint8_t cols; /* -, 0..255 */
+    uint32_t epoch; /* -, 0..4294967295 */
 } tn_msg_enumerate;
 /* 0x02 Assign: Tile → neighbour over one link (dst LOCAL, src = sender's address). */
 typedef struct {
@@ -191,6 +192,7 @@ typedef struct {
     uint8_t rows; /* -, 0..255 */
     uint8_t cols; /* -, 0..255 */
     uint8_t depth; /* links, 0..255 */
+    uint32_t epoch; /* -, 0..4294967295 */
 } tn_msg_assign;
 /* 0x03 GetNeighbours: empty body (msgpack 0x90). Request a NeighbourReport. */
 /* 0x04 NeighbourReport: What a tile knows of its links, indexed by its physical port N, E, S, W. */

@@ -17,6 +17,7 @@ void tn_body_random(uint8_t type, tn_body *b, tn_rng *rng)
         m->yaw = (uint8_t)tn_rng_uint(rng, 0u, 3u);
         m->rows = (uint8_t)tn_rng_uint(rng, 0u, 255u);
         m->cols = (uint8_t)tn_rng_uint(rng, 0u, 255u);
+        m->epoch = (uint32_t)tn_rng_uint(rng, 0u, 4294967295u);
         break;
     }
     case TN_TYPE_ASSIGN: {
@@ -28,6 +29,7 @@ void tn_body_random(uint8_t type, tn_body *b, tn_rng *rng)
         m->rows = (uint8_t)tn_rng_uint(rng, 0u, 255u);
         m->cols = (uint8_t)tn_rng_uint(rng, 0u, 255u);
         m->depth = (uint8_t)tn_rng_uint(rng, 0u, 255u);
+        m->epoch = (uint32_t)tn_rng_uint(rng, 0u, 4294967295u);
         break;
     }
     case TN_TYPE_GET_NEIGHBOURS: {
