@@ -13,8 +13,11 @@ from hypothesis import strategies as st
 from protocol_strategies import message_strategy
 
 import firmware_proto as fp
+from firmware_proto import messages as m
+from firmware_proto.addresses import HOST
 from firmware_proto.codec import encode
 from firmware_proto.codegen.__main__ import main as codegen_main
+from firmware_proto.conformance.frames import header_for, raw_frame
 from firmware_proto.messages import CATALOGUE, SCHEMA_FINGERPRINT
 from firmware_proto.vectors import load_golden
 
@@ -89,7 +92,8 @@ def test_c_rejects_what_python_rejects_and_names_the_same_kind() -> None:
         if line.startswith("OK"):
             assert isinstance(py, fp.Message)
             assert line == f"OK {encode(py).hex()}"
-            assert encode(py) == frame
+            # the same bytes, or a longer uint width than needed (re-encoded shortest)
+            assert encode(py) == frame or len(encode(py)) < len(frame), frame.hex()
         elif isinstance(py, fp.Message):
             assert line == "ERR bad_body", (frame.hex(), line)
             assert encode(py) != frame
@@ -113,6 +117,31 @@ def _fuzz(inputs: int, seed: int) -> str:
 
 def _fuzz_counts(summary: str) -> dict[str, int]:
     return {k: int(v) for k, v in (kv.split("=") for kv in summary.split()[1:])}
+
+
+#: Ping(nonce) bodies: every uint width of the canonical set is read (and re-encoded in
+#: its shortest form); what lies outside the set is bad_body in C although Python reads it.
+_WIDTHS = {
+    b"\x91\x05": 5,
+    b"\x91\xcc\x05": 5,
+    b"\x91\xcd\x00\x05": 5,
+    b"\x91\xce\x00\x00\x00\x05": 5,
+}
+_OUTSIDE = [b"\x91\xcf" + bytes(7) + b"\x05", b"\xdc\x00\x01\x05"]
+
+
+def test_c_reads_every_uint_width_and_re_encodes_the_shortest() -> None:
+    tool = build("codec-tool") / "codec_tool"
+    template = fp.Message(m.Ping(0), seq=9, src=HOST, dst=0x0102)
+    frames = [raw_frame(header_for(template), body) for body in [*_WIDTHS, *_OUTSIDE]]
+    out = run_lines(tool, [f"D {f.hex()}" for f in frames])
+    shortest = encode(fp.Message(m.Ping(5), seq=9, src=HOST, dst=0x0102))
+    assert out[: len(_WIDTHS)] == [f"OK {shortest.hex()}"] * len(_WIDTHS)
+    assert out[len(_WIDTHS) :] == ["ERR bad_body"] * len(_OUTSIDE)
+    for frame in frames:  # the host stays tolerant (§6.1)
+        (msg,) = fp.Decoder().feed(frame)
+        assert isinstance(msg, fp.Message)
+        assert msg.body == m.Ping(5)
 
 
 def test_c_decoder_fuzz_smoke_under_sanitizers() -> None:

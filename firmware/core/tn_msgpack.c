@@ -45,15 +45,12 @@ bool tn_mp_get_uint(tn_mp_reader *r, uint32_t *out, uint32_t lo, uint32_t hi)
         r->p += 1;
     } else if (tag == 0xCCu && have(r, 2)) {
         v = r->p[1];
-        if (v < 0x80u) return false;
         r->p += 2;
     } else if (tag == 0xCDu && have(r, 3)) {
         v = be(r->p + 1, 2);
-        if (v < 0x100u) return false;
         r->p += 3;
     } else if (tag == 0xCEu && have(r, 5)) {
         v = be(r->p + 1, 4);
-        if (v < 0x10000u) return false;
         r->p += 5;
     } else {
         return false;

@@ -1,19 +1,20 @@
-/* Canonical msgpack subset: the only encodings a tile core reads and writes.
+/* Canonical msgpack set: the only encodings a tile core reads (§6.1, the conformance
+ * case messages.canonical_encoding). It writes the shortest of them.
  *
  * A conforming sender (docs/protocol.md §6.1, and firmware_proto's encoder) packs
  * floats as float32, integers in their shortest form, booleans as msgpack bool,
- * bytes as bin and text as str. The core requires exactly that and nothing else:
+ * bytes as bin and text as str. The core reads that, and every unsigned integer width:
  *
  *   array   fixarray 0x90..0x9F (every body and tuple field has <= 15 elements)
- *   uint    positive fixint 0x00..0x7F; 0xCC with a value >= 0x80; 0xCD >= 0x100;
- *           0xCE >= 0x10000 (a longer form than needed is rejected)
+ *   uint    positive fixint 0x00..0x7F, 0xCC uint8, 0xCD uint16, 0xCE uint32, any value
+ *           of the width (uint64 and the signed forms are rejected)
  *   float   0xCA float32 only (an integer or a float64 in a float field is rejected)
  *   bool    0xC2 / 0xC3
  *   str     fixstr 0xA0..0xBF, valid UTF-8 (no overlong forms, surrogates or > U+10FFFF)
  *   bin     0xC4 bin8
  *
- * Anything else is bad_body. Because each value has exactly one accepted encoding,
- * a body the core accepts re-encodes to the same bytes (the fuzz test checks this).
+ * Anything else is bad_body. A body the core accepts re-encodes to its shortest form,
+ * which re-encodes to itself (the fuzz test checks both).
  * The host (firmware_proto) stays tolerant, as §6.1 asks of receivers in general.
  * No heap: a reader walks a caller's buffer, a writer fills one and records overflow.
  */
@@ -41,7 +42,7 @@ void tn_mp_reader_init(tn_mp_reader *r, const uint8_t *data, size_t len);
 bool tn_mp_reader_done(const tn_mp_reader *r);
 /* A fixarray of exactly `count` elements. */
 bool tn_mp_get_array(tn_mp_reader *r, uint32_t count);
-/* An unsigned integer in [lo, hi], canonical (shortest) form. */
+/* An unsigned integer in [lo, hi], in any of the four widths. */
 bool tn_mp_get_uint(tn_mp_reader *r, uint32_t *out, uint32_t lo, uint32_t hi);
 /* A float32 in [lo, hi] (NaN never is). */
 bool tn_mp_get_f32(tn_mp_reader *r, float *out, float lo, float hi);

@@ -6,10 +6,11 @@
  * sets, inserts, deletes, truncation, splices, stray delimiters) or, half the time,
  * by mutating the *decoded* frame and re-framing it with a valid CRC and COBS so the
  * header and body decoders are reached. Every input is fed byte by byte to a
- * receiver. The rule checked: decoding never faults (the sanitizers abort on any
- * out-of-bounds access or undefined behaviour) and every frame accepted re-encodes
- * to exactly its own bytes (canonical subset). Prints one summary line; exit 1 on a
- * violated rule.
+ * receiver. The rules checked: decoding never faults (the sanitizers abort on any
+ * out-of-bounds access or undefined behaviour); every frame accepted re-encodes to a
+ * frame no longer than itself (the shortest integer widths), which decodes and
+ * re-encodes to exactly its own bytes. Prints one summary line; exit 1 on a violated
+ * rule.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -115,6 +116,18 @@ static size_t mutate_decoded(const uint8_t *seed, size_t n, uint8_t *out, tn_rng
     return enc + 1;
 }
 
+/* A wire frame (delimiter included) decodes, and re-encodes to exactly its own bytes. */
+static bool reencodes_to_itself(const uint8_t *frame, size_t wire)
+{
+    uint8_t block[TN_MAX_FRAME_WIRE_BYTES], again[TN_MAX_FRAME_WIRE_BYTES];
+    tn_message msg;
+    if (wire < 2 || frame[wire - 1] != 0) return false;
+    memcpy(block, frame, wire - 1);
+    if (tn_decode_block(block, wire - 1, &msg) != TN_DECODE_OK) return false;
+    return tn_encode(&msg.h, &msg.body, again, sizeof again) == wire &&
+           memcmp(again, frame, wire) == 0;
+}
+
 int main(int argc, char **argv)
 {
     static uint8_t input[MAX_INPUT + TN_MAX_FRAME_WIRE_BYTES];
@@ -181,9 +194,14 @@ int main(int argc, char **argv)
                 }
                 accepted += 1;
                 wire = tn_encode(&msg.h, &msg.body, again, sizeof again);
-                if (wire != len + 1 || memcmp(again, copy, len) != 0 || again[len] != 0) {
+                if (wire == 0 || wire > len + 1 || !reencodes_to_itself(again, wire)) {
                     fprintf(stderr, "fuzz_decoder: input %lu: accepted frame does not "
-                                    "re-encode to its own bytes\n", i);
+                                    "re-encode to a shortest form that is stable\n", i);
+                    return 1;
+                }
+                if (memcmp(again, copy, len) != 0 && wire == len + 1) {
+                    fprintf(stderr, "fuzz_decoder: input %lu: a frame of the same length "
+                                    "re-encodes to other bytes\n", i);
                     return 1;
                 }
             }
