@@ -119,18 +119,21 @@ def _fuzz_counts(summary: str) -> dict[str, int]:
     return {k: int(v) for k, v in (kv.split("=") for kv in summary.split()[1:])}
 
 
-#: Ping(nonce) bodies: every uint width of the canonical set is read (and re-encoded in
-#: its shortest form); what lies outside the set is bad_body in C although Python reads it.
-_WIDTHS = {
-    b"\x91\x05": 5,
-    b"\x91\xcc\x05": 5,
-    b"\x91\xcd\x00\x05": 5,
-    b"\x91\xce\x00\x00\x00\x05": 5,
-}
+#: Ping(nonce = 5) bodies: every integer width of the canonical set (§6.1) is read, and
+#: re-encoded in its shortest form; uint64 and array16, outside the set, are bad_body in C
+#: although the tolerant host reads them.
+_WIDTHS = [
+    b"\x91\x05",
+    b"\x91\xcc\x05",
+    b"\x91\xcd\x00\x05",
+    b"\x91\xce\x00\x00\x00\x05",
+    b"\x91\xd0\x05",
+    b"\x91\xd2\x00\x00\x00\x05",
+]
 _OUTSIDE = [b"\x91\xcf" + bytes(7) + b"\x05", b"\xdc\x00\x01\x05"]
 
 
-def test_c_reads_every_uint_width_and_re_encodes_the_shortest() -> None:
+def test_c_reads_every_integer_width_and_re_encodes_the_shortest() -> None:
     tool = build("codec-tool") / "codec_tool"
     template = fp.Message(m.Ping(0), seq=9, src=HOST, dst=0x0102)
     frames = [raw_frame(header_for(template), body) for body in [*_WIDTHS, *_OUTSIDE]]

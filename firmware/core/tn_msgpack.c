@@ -52,8 +52,15 @@ bool tn_mp_get_uint(tn_mp_reader *r, uint32_t *out, uint32_t lo, uint32_t hi)
     } else if (tag == 0xCEu && have(r, 5)) {
         v = be(r->p + 1, 4);
         r->p += 5;
+    } else if ((tag == 0xD0u && have(r, 2)) || (tag == 0xD1u && have(r, 3)) ||
+               (tag == 0xD2u && have(r, 5))) {
+        /* int8/16/32: a non-negative value is read as the uint it holds */
+        unsigned n = tag == 0xD0u ? 1u : tag == 0xD1u ? 2u : 4u;
+        if (r->p[1] & 0x80u) return false; /* negative: below every uint range */
+        v = be(r->p + 1, n);
+        r->p += 1u + n;
     } else {
-        return false;
+        return false; /* negative fixint, uint64/int64, or not an integer */
     }
     if (v < lo || v > hi) return false;
     *out = v;
@@ -112,18 +119,26 @@ static unsigned utf8_sequence(const uint8_t *s, size_t n)
 
 bool tn_mp_get_str(tn_mp_reader *r, char *out, uint32_t max, uint8_t *len)
 {
-    uint32_t n, i;
-    if (!have(r, 1) || (r->p[0] & 0xE0u) != 0xA0u) return false;
-    n = r->p[0] & 0x1Fu;
-    if (n > max || !have(r, 1u + n)) return false;
+    uint32_t n, i, head;
+    if (!have(r, 1)) return false;
+    if ((r->p[0] & 0xE0u) == 0xA0u) { /* fixstr */
+        n = r->p[0] & 0x1Fu;
+        head = 1u;
+    } else if (r->p[0] == 0xD9u && have(r, 2)) { /* str8 */
+        n = r->p[1];
+        head = 2u;
+    } else {
+        return false;
+    }
+    if (n > max || !have(r, head + n)) return false;
     for (i = 0; i < n;) {
-        unsigned step = utf8_sequence(r->p + 1 + i, n - i);
+        unsigned step = utf8_sequence(r->p + head + i, n - i);
         if (step == 0) return false;
         i += step;
     }
-    memcpy(out, r->p + 1, n);
+    memcpy(out, r->p + head, n);
     *len = (uint8_t)n;
-    r->p += 1u + n;
+    r->p += head + n;
     return true;
 }
 

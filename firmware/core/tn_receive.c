@@ -74,8 +74,8 @@ static bool execute(tn_tile *t, tn_handler handler, const tn_type_info *info, ui
         nack_body(out, msg->h.type, r.code, msg->h.hops, r.detail);
         return true;
     }
-    /* Commands executed; a query is answered, not counted (it changes nothing). */
-    if (info->role == TN_ROLE_REQUEST && !info->query) t->counters.executed += 1u;
+    /* §7.2.1: requests carried out, queries included; Assign (link-local) is not counted. */
+    if (info->role == TN_ROLE_REQUEST && msg->h.type != TN_TYPE_ASSIGN) t->counters.executed += 1u;
     return success_answer(msg, info, &r, out);
 }
 

@@ -54,7 +54,9 @@ static void test_cobs_round_trips_and_canonical_long_block(void)
     CHECK(tn_cobs_encode(in, 10, enc, 5) == 0);
 }
 
-static void test_msgpack_rejects_non_canonical_forms(void)
+/* The canonical set of §6.1: every integer width that holds the value is read; what lies
+ * outside the set (float64, uint64, negative values for a uint, bad UTF-8) is rejected. */
+static void test_msgpack_reads_the_canonical_set_only(void)
 {
     tn_mp_reader r;
     uint32_t u;
@@ -66,12 +68,30 @@ static void test_msgpack_rejects_non_canonical_forms(void)
     static const uint8_t nan32[] = {0xCA, 0x7F, 0xC0, 0x00, 0x00};
     static const uint8_t bad_utf8[] = {0xA2, 0xC0, 0x80}; /* overlong NUL */
     static const uint8_t surrogate[] = {0xA3, 0xED, 0xA0, 0x80};
+    static const uint8_t int8_small[] = {0xD0, 0x05};
+    static const uint8_t int32_small[] = {0xD2, 0x00, 0x00, 0x00, 0x05};
+    static const uint8_t int8_minus1[] = {0xD0, 0xFF};
+    static const uint8_t negfix[] = {0xFF};
+    static const uint8_t uint64_small[] = {0xCF, 0, 0, 0, 0, 0, 0, 0, 0x05};
+    static const uint8_t str8[] = {0xD9, 0x02, 'o', 'k'};
     char s[8];
     uint8_t len;
     tn_mp_reader_init(&r, uint16_small, sizeof uint16_small);
-    CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
     tn_mp_reader_init(&r, uint8_small, sizeof uint8_small);
+    CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
+    tn_mp_reader_init(&r, int8_small, sizeof int8_small);
+    CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
+    tn_mp_reader_init(&r, int32_small, sizeof int32_small);
+    CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
+    tn_mp_reader_init(&r, int8_minus1, sizeof int8_minus1);
     CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    tn_mp_reader_init(&r, negfix, sizeof negfix);
+    CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    tn_mp_reader_init(&r, uint64_small, sizeof uint64_small);
+    CHECK(!tn_mp_get_uint(&r, &u, 0, 100));
+    tn_mp_reader_init(&r, str8, sizeof str8);
+    CHECK(tn_mp_get_str(&r, s, 8, &len) && len == 2 && memcmp(s, "ok", 2) == 0);
     tn_mp_reader_init(&r, fixint, sizeof fixint);
     CHECK(tn_mp_get_uint(&r, &u, 0, 100) && u == 5 && tn_mp_reader_done(&r));
     tn_mp_reader_init(&r, fixint, sizeof fixint);
@@ -237,7 +257,7 @@ int main(void)
 {
     test_crc_check_value();
     test_cobs_round_trips_and_canonical_long_block();
-    test_msgpack_rejects_non_canonical_forms();
+    test_msgpack_reads_the_canonical_set_only();
     test_receiver_too_long_then_resync();
     test_reframe_changes_only_hops();
     test_trajectory_arrives_synchronised_within_limits();
