@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from firmware_build import build
 
+from firmware_proto.conformance.runner import all_cases
+
 
 @contextmanager
 def host_array(grid: str, *extra: str) -> Iterator[tuple[subprocess.Popen[str], str]]:
@@ -48,9 +50,13 @@ def _conformance(path: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _passes_twice(grid: str, skipped: int) -> None:
-    """Two suite runs against one running array program (a bench is not power-cycled)."""
+def _passes_twice(grid: str) -> None:
+    """Two suite runs against one running array program (a bench is not power-cycled).
+
+    Every case passes, except that a 1×1 endpoint skips exactly the multi-tile cases.
+    """
     rows, cols = (int(x) for x in grid.split("x"))
+    skipped = sum(c.multi_tile for c in all_cases()) if rows * cols == 1 else 0
     with host_array(grid) as (proc, path):
         for attempt in (1, 2):
             run = _conformance(path)
@@ -67,17 +73,17 @@ def _passes_twice(grid: str, skipped: int) -> None:
 
 @pytest.mark.slow
 def test_conformance_suite_passes_twice_against_the_c_host_build_on_1x1() -> None:
-    _passes_twice("1x1", 3)  # the three multi-tile forwarding cases
+    _passes_twice("1x1")
 
 
 @pytest.mark.slow
 def test_conformance_suite_passes_twice_against_the_c_host_build_on_2x2() -> None:
-    _passes_twice("2x2", 0)
+    _passes_twice("2x2")
 
 
 @pytest.mark.slow
 def test_conformance_suite_passes_twice_against_the_c_host_build_on_4x4() -> None:
-    _passes_twice("4x4", 0)
+    _passes_twice("4x4")
 
 
 def test_host_prints_the_pty_path_and_stops_after_duration(tmp_path: Path) -> None:
