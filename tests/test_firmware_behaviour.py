@@ -62,7 +62,7 @@ class _Script:
 
 def _script() -> list[bytes]:
     s = _Script()
-    s.add(m.Enumerate(0, 0, 0, 4, 4), dst=LOCAL)
+    s.add(m.Enumerate(0, 0, 0, 4, 4, epoch=0x5EED0001), dst=LOCAL)
     s.add(m.Ping(0xC0FFEE))
     s.add(m.GetNeighbours())
     s.add(m.GetCalibration())
@@ -90,7 +90,9 @@ def _script() -> list[bytes]:
     s.add(m.Hold())
     s.add(m.EmergencyStop())
     s.add(m.SetPose(0.0, 0.0, 90.0))  # latched
+    s.add(m.Identify(2.0))  # not motion: acked while latched
     s.add(m.Resume())
+    s.add(m.Identify(0.0))
     s.add(m.SetPose(0.0, 0.0, 90.0))
     s.add(m.Heartbeat(), dst=BROADCAST)
     s.add(m.Heartbeat())
@@ -102,6 +104,9 @@ def _script() -> list[bytes]:
     s.raw(PROTOCOL_VERSION, m.Ping.TYPE, SCHEMA_TAGS[m.Ping.TYPE] ^ 0x5A, ping)
     s.raw(PROTOCOL_VERSION, 0xFE, 0, ping)
     s.raw(PROTOCOL_VERSION, m.Ping.TYPE, SCHEMA_TAGS[m.Ping.TYPE], b"\x92\x05\x05")
+    s.raw(PROTOCOL_VERSION, m.Ping.TYPE, SCHEMA_TAGS[m.Ping.TYPE], b"\x91\xcd\x00\x05")  # uint16 5
+    s.raw(PROTOCOL_VERSION, m.Ping.TYPE, SCHEMA_TAGS[m.Ping.TYPE], b"\x91\xd0\xff")  # int8 −1
+    s.add(m.Enumerate(0, 0, 0, 4, 4, epoch=0x5EED0002), dst=LOCAL)  # re-enumerated: new epoch
     bad_crc = bytearray(encode(m.Message(m.Ping(9), seq=999, src=HOST, dst=_TILE)))
     bad_crc[-3] ^= 0x01
     s.frames.append(bytes(bad_crc))

@@ -23,6 +23,16 @@ tn_reply handle_ping(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t n
     return r;
 }
 
+tn_reply handle_identify(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now)
+{
+    float seconds = msg->body.as.identify.seconds;
+    (void)port;
+    /* Blink until now + seconds (0 stops it); any mode, nothing moves (§7: Identify). */
+    t->identify_until_us = seconds > 0.0f ? now + (uint64_t)(seconds * 1e6f + 0.5f) : 0u;
+    tn_indicate(t, now);
+    return tn_answer_none();
+}
+
 tn_reply handle_get_info(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now)
 {
     tn_reply r = body_reply();

@@ -31,6 +31,7 @@ tn_reply handle_assign(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t
 tn_reply handle_get_neighbours(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_ping(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_get_info(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
+tn_reply handle_identify(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_link_state(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_set_pose(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_set_joint_angles(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
@@ -118,6 +119,7 @@ void tn_tick(tn_tile *t, uint64_t now);
 void tn_housekeeping(tn_tile *t, uint64_t now);
 void tn_watchdog_trip(tn_tile *t, uint64_t now);
 void tn_motor_fault_trip(tn_tile *t, uint64_t now);
+void tn_indicate(tn_tile *t, uint64_t now); /* the Identify blink, from the tick */
 
 /* watchdog (tn_watchdog.c): HeartbeatWatchdog */
 bool tn_watchdog_armed(const tn_watchdog *wd);

@@ -49,6 +49,15 @@ static void read_and_check(tn_tile *t, uint64_t now)
     }
 }
 
+void tn_indicate(tn_tile *t, uint64_t now)
+{
+    /* 2 Hz: on for the first 250 ms of every 500 ms while identifying, then off. */
+    bool on = now < t->identify_until_us && (now / 250000u) % 2u == 0u;
+    if (on == t->indicator_on) return;
+    t->indicator_on = on;
+    if (t->hal->indicator != NULL) t->hal->indicator(t->hal->ctx, on);
+}
+
 void tn_housekeeping(tn_tile *t, uint64_t now)
 {
     t->next_housekeeping_us = now + t->config.neighbour_period_us;
@@ -68,4 +77,5 @@ void tn_tick(tn_tile *t, uint64_t now)
     if (tn_watchdog_check(&t->watchdog, now)) tn_watchdog_trip(t, now);
     if (now >= t->next_housekeeping_us) tn_housekeeping(t, now);
     if (tn_stream_due(&t->stream, now)) tn_send_state(t, t->stream.dst);
+    if (t->identify_until_us != 0u || t->indicator_on) tn_indicate(t, now);
 }

@@ -15,6 +15,7 @@ static const tn_table_row table[] = {
     {TN_TYPE_GET_NEIGHBOURS, handle_get_neighbours},
     {TN_TYPE_PING, handle_ping},
     {TN_TYPE_GET_INFO, handle_get_info},
+    {TN_TYPE_IDENTIFY, handle_identify},
     {TN_TYPE_LINK_STATE, handle_link_state},
     {TN_TYPE_SET_POSE, handle_set_pose},
     {TN_TYPE_SET_JOINT_ANGLES, handle_set_joint_angles},

@@ -47,6 +47,8 @@ typedef struct {
     bool (*store_save)(void *ctx, const uint8_t *buf, size_t len);
     /* Monotonic microseconds (tn_tile_poll only). */
     uint64_t (*micros)(void *ctx);
+    /* The status LED on or off (Identify blinks it at 2 Hz); NULL when the board has none. */
+    void (*indicator)(void *ctx, bool on);
 } tn_hal;
 
 /* ---- construction-time settings (tilenet.agent.AgentConfig) ---- */
@@ -166,6 +168,8 @@ typedef struct {
     tn_watchdog watchdog;
     tn_motor_watch motor; /* encoder / stall detection and its latch */
     tn_stream_pacer stream;
+    uint64_t identify_until_us; /* Identify: blink the indicator until then (0: not blinking) */
+    bool indicator_on;
     /* the loop */
     uint32_t period_us;
     uint64_t next_tick_us;

@@ -150,6 +150,13 @@ static bool hal_store_save(void *ctx, const uint8_t *buf, size_t len)
     return true;
 }
 
+static void hal_indicator(void *ctx, bool on)
+{
+    sim_tile *s = ctx;
+    s->indicator_on = on;
+    if (on) s->indicator_blinks += 1u;
+}
+
 static uint64_t hal_micros(void *ctx)
 {
     return ((sim_tile *)ctx)->array->now;
@@ -190,6 +197,7 @@ bool sim_array_create(sim_array *a, int rows, int cols, float baud, uint64_t now
             s->hal.store_load = hal_store_load;
             s->hal.store_save = hal_store_save;
             s->hal.micros = hal_micros;
+            s->hal.indicator = hal_indicator;
             tn_tile_config_default(&cfg);
             cfg.connected = (r == 0 && c == 0) ? (uint8_t)(1u << TN_PORT_USB) : 0u;
             for (p = 0; p < 4u; ++p) {

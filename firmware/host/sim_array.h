@@ -48,6 +48,8 @@ typedef struct {
     float feedforward[3]; /* rad/s */
     uint64_t motor_t;     /* µs, motor state time */
     uint8_t fault[3];     /* injected per leg: SIM_FAULT_* */
+    bool indicator_on;    /* the status LED */
+    uint32_t indicator_blinks; /* times it went on (Identify) */
     uint8_t store[64];
     bool stored;
 } sim_tile;

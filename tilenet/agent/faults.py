@@ -25,6 +25,8 @@ flag                       what is wrapped, and the rule it breaks
 ``never_latch_heartbeat``  the Heartbeat entry of the handler table
                            (:func:`never_latching`): heartbeat loss still puts the tile
                            in safe hold, but the next heartbeat clears the latch
+``refuse_identify_when_latched``  the Identify entry (:func:`identify_latching`):
+                           Identify is treated as motion, refused LATCHED while latched
 =========================  ===========================================================
 
 Six more (Hold, Vibrate, config ranges, calibration, bad bodies, route-drop Nacks)
@@ -47,11 +49,13 @@ from firmware_proto.addresses import Port
 from firmware_proto.cobs import cobs_decode, cobs_encode
 from firmware_proto.codec import MIN_DECODED_BYTES, Decoder, decode_frame
 from firmware_proto.dedup import DedupCache
+from firmware_proto.enums import NackCode
 from firmware_proto.errors import CobsError, CrcError, ProtocolError
 from firmware_proto.header import Header
 from firmware_proto.messages import Message
 from tilenet.agent import faults_suite as suite_faults
 from tilenet.agent.context import AgentContext, Handler, Reply
+from tilenet.agent.errors import Refused
 from tilenet.agent.network import Network
 from tilenet.agent.ports import PortState
 from tilenet.agent.receive import deliver
@@ -192,6 +196,17 @@ def never_latching(handler: Handler) -> Handler:
     return handle
 
 
+def identify_latching(handler: Handler) -> Handler:
+    """refuse_identify_when_latched: Identify treated as motion (refused while latched)."""
+
+    def handle(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
+        if ctx.st.latched:
+            raise Refused(NackCode.LATCHED, 0, "a latch is set; send Resume")
+        return handler(ctx, msg, ps, now)
+
+    return handle
+
+
 # --------------------------------------------------------------------------- the selection
 
 
@@ -207,6 +222,7 @@ class AgentFaults:
     replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
+    refuse_identify_when_latched: bool = False
     # The flags of tilenet.agent.faults_suite (issue 9's cases):
     ignore_hold: bool = False
     ignore_vibrate: bool = False
@@ -257,6 +273,8 @@ class AgentFaults:
             wrappers[m.SetConfig] = suite_faults.unchecked_config
         if self.forget_calibration:
             wrappers[m.SetCalibration] = suite_faults.acking_only
+        if self.refuse_identify_when_latched:
+            wrappers[m.Identify] = identify_latching
         if not wrappers:
             return table
         wrapped = dict(table)

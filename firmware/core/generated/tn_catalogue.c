@@ -235,6 +235,19 @@ static void enc_link_state(tn_mp_writer *w, const tn_msg_link_state *m)
     for (i = 0; i < 4u; ++i) { tn_mp_put_bool(w, m->up[i]); }
 }
 
+static bool dec_identify(tn_mp_reader *r, tn_msg_identify *m)
+{
+    if (!tn_mp_get_array(r, 1u)) return false;
+    if (!tn_mp_get_f32(r, &m->seconds, 0.0f, 0x1.2cp+9f)) return false;
+    return true;
+}
+
+static void enc_identify(tn_mp_writer *w, const tn_msg_identify *m)
+{
+    tn_mp_put_array(w, 1u);
+    tn_mp_put_f32(w, m->seconds);
+}
+
 static bool dec_set_pose(tn_mp_reader *r, tn_msg_set_pose *m)
 {
     if (!tn_mp_get_array(r, 4u)) return false;
@@ -612,6 +625,7 @@ static const tn_type_info type_infos[TN_N_TYPES] = {
     {TN_TYPE_GET_INFO, TN_SCHEMA_GET_INFO, 0u, TN_ROLE_REQUEST, TN_TYPE_INFO, true, false, true, false, "GetInfo"},
     {TN_TYPE_INFO, TN_SCHEMA_INFO, 5u, TN_ROLE_REPLY, 0u, false, false, false, false, "Info"},
     {TN_TYPE_LINK_STATE, TN_SCHEMA_LINK_STATE, 1u, TN_ROLE_LINK_LOCAL, 0u, false, false, false, false, "LinkState"},
+    {TN_TYPE_IDENTIFY, TN_SCHEMA_IDENTIFY, 1u, TN_ROLE_REQUEST, 0u, false, false, true, true, "Identify"},
     {TN_TYPE_SET_POSE, TN_SCHEMA_SET_POSE, 4u, TN_ROLE_REQUEST, TN_TYPE_POSE_TAKEN, false, true, true, false, "SetPose"},
     {TN_TYPE_POSE_TAKEN, TN_SCHEMA_POSE_TAKEN, 5u, TN_ROLE_REPLY, 0u, false, false, false, false, "PoseTaken"},
     {TN_TYPE_SET_JOINT_ANGLES, TN_SCHEMA_SET_JOINT_ANGLES, 1u, TN_ROLE_REQUEST, 0u, false, true, true, false, "SetJointAngles"},
@@ -663,6 +677,7 @@ bool tn_body_decode(uint8_t type, const uint8_t *data, size_t len, tn_body *out)
     case TN_TYPE_GET_INFO: ok = tn_mp_get_array(&r, 0u); break;
     case TN_TYPE_INFO: ok = dec_info(&r, &out->as.info); break;
     case TN_TYPE_LINK_STATE: ok = dec_link_state(&r, &out->as.link_state); break;
+    case TN_TYPE_IDENTIFY: ok = dec_identify(&r, &out->as.identify); break;
     case TN_TYPE_SET_POSE: ok = dec_set_pose(&r, &out->as.set_pose); break;
     case TN_TYPE_POSE_TAKEN: ok = dec_pose_taken(&r, &out->as.pose_taken); break;
     case TN_TYPE_SET_JOINT_ANGLES: ok = dec_set_joint_angles(&r, &out->as.set_joint_angles); break;
@@ -706,6 +721,7 @@ size_t tn_body_encode(const tn_body *body, uint8_t *out, size_t cap)
     case TN_TYPE_GET_INFO: tn_mp_put_array(&w, 0u); break;
     case TN_TYPE_INFO: enc_info(&w, &body->as.info); break;
     case TN_TYPE_LINK_STATE: enc_link_state(&w, &body->as.link_state); break;
+    case TN_TYPE_IDENTIFY: enc_identify(&w, &body->as.identify); break;
     case TN_TYPE_SET_POSE: enc_set_pose(&w, &body->as.set_pose); break;
     case TN_TYPE_POSE_TAKEN: enc_pose_taken(&w, &body->as.pose_taken); break;
     case TN_TYPE_SET_JOINT_ANGLES: enc_set_joint_angles(&w, &body->as.set_joint_angles); break;

@@ -9,7 +9,7 @@
 
 /* ---- protocol constants (firmware_proto.header, constants, codec) ---- */
 #define TN_PROTOCOL_VERSION 1u
-#define TN_SCHEMA_FINGERPRINT 0x7736CF5Au
+#define TN_SCHEMA_FINGERPRINT 0x81D2F3D9u
 #define TN_HEADER_SIZE 12u
 #define TN_CRC_SIZE 4u
 #define TN_CRC_CHECK_VALUE 0xCBF43926u
@@ -124,6 +124,8 @@
 #define TN_SCHEMA_INFO 0xFFu
 #define TN_TYPE_LINK_STATE 0x09u
 #define TN_SCHEMA_LINK_STATE 0x63u
+#define TN_TYPE_IDENTIFY 0x0Au
+#define TN_SCHEMA_IDENTIFY 0x7Du
 #define TN_TYPE_SET_POSE 0x10u
 #define TN_SCHEMA_SET_POSE 0xCCu
 #define TN_TYPE_POSE_TAKEN 0x11u
@@ -172,7 +174,7 @@
 #define TN_SCHEMA_NACK 0x06u
 #define TN_TYPE_LINK_DISABLE 0x38u
 #define TN_SCHEMA_LINK_DISABLE 0x03u
-#define TN_N_TYPES 33u
+#define TN_N_TYPES 34u
 
 /* ---- message bodies: one struct per type, fields in catalogue order ---- */
 /* 0x01 Enumerate: Host → the tile on its USB (dst LOCAL): you are the enumeration root. */
@@ -227,6 +229,10 @@ typedef struct {
 typedef struct {
     bool up[4];
 } tn_msg_link_state;
+/* 0x0A Identify: Make the tile findable on the bench: blink its indicator for ``seconds``. */
+typedef struct {
+    float seconds; /* s, [0, 600] */
+} tn_msg_identify;
 /* 0x10 SetPose: Move to pose (δ, φ, r), array frame. Reply: PoseTaken, or Nack. */
 typedef struct {
     float delta; /* rad, [-3.14159, 3.14159] */
@@ -352,6 +358,7 @@ typedef struct {
         tn_msg_pong pong;
         tn_msg_info info;
         tn_msg_link_state link_state;
+        tn_msg_identify identify;
         tn_msg_set_pose set_pose;
         tn_msg_pose_taken pose_taken;
         tn_msg_set_joint_angles set_joint_angles;

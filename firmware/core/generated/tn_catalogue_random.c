@@ -73,6 +73,11 @@ void tn_body_random(uint8_t type, tn_body *b, tn_rng *rng)
         for (i = 0; i < 4u; ++i) m->up[i] = tn_rng_uint(rng, 0u, 1u) != 0u;
         break;
     }
+    case TN_TYPE_IDENTIFY: {
+        tn_msg_identify *m = &b->as.identify;
+        m->seconds = tn_rng_f32(rng, 0.0f, 0x1.2cp+9f);
+        break;
+    }
     case TN_TYPE_SET_POSE: {
         tn_msg_set_pose *m = &b->as.set_pose;
         m->delta = tn_rng_f32(rng, -0x1.921fb6p+1f, 0x1.921fb6p+1f);

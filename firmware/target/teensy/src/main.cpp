@@ -108,9 +108,15 @@ bool board_store_save(void *, const uint8_t *buf, size_t len)
     return true;
 }
 
+/* The status LED: Identify blinks it (docs/protocol.md, Identify). */
+void board_indicator(void *, bool on)
+{
+    digitalWrite(LED_BUILTIN, on ? HIGH : LOW);
+}
+
 const tn_hal hal = {nullptr,          board_write,        board_read,
                     board_motor_command, board_encoder_read, board_store_load,
-                    board_store_save, board_micros};
+                    board_store_save, board_micros,      board_indicator};
 
 void setup_motor(int i)
 {
@@ -134,6 +140,7 @@ void setup()
     tn_tile_config cfg;
     tn_array_geometry geom;
     Serial.begin(0); /* USB CDC: the rate is the USB stack's */
+    pinMode(LED_BUILTIN, OUTPUT);
     for (int p = 0; p < 4; ++p) {
         uarts[p]->begin(kLinkBaud);
         uarts[p]->addMemoryForRead(rx_memory[p], kRxExtra);

@@ -7,6 +7,14 @@
 uint32_t micros(void);
 void delay(uint32_t ms);
 
+/* Digital pins (Teensy 4.x: the on-board LED is pin 13). */
+#define LED_BUILTIN 13
+#define OUTPUT 1
+#define HIGH 1
+#define LOW 0
+void pinMode(uint8_t pin, uint8_t mode);
+void digitalWrite(uint8_t pin, uint8_t value);
+
 class Stream {
   public:
     int available();
