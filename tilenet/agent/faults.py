@@ -230,6 +230,7 @@ class AgentFaults:
     forget_calibration: bool = False
     silent_bad_body: bool = False
     silent_route_drops: bool = False
+    forget_neighbour_poses: bool = False
 
     @property
     def any(self) -> bool:
@@ -275,6 +276,8 @@ class AgentFaults:
             wrappers[m.SetCalibration] = suite_faults.acking_only
         if self.refuse_identify_when_latched:
             wrappers[m.Identify] = identify_latching
+        if self.forget_neighbour_poses:
+            wrappers[m.NeighbourPose] = suite_faults.forgetting_poses
         if not wrappers:
             return table
         wrapped = dict(table)
