@@ -77,25 +77,20 @@ static void decode_line(const char *hex)
 
 static void random_frames(uint32_t seed, unsigned count)
 {
-    static const uint8_t types[] = {
-        TN_TYPE_ENUMERATE, TN_TYPE_ASSIGN, TN_TYPE_GET_NEIGHBOURS, TN_TYPE_NEIGHBOUR_REPORT,
-        TN_TYPE_PING, TN_TYPE_PONG, TN_TYPE_GET_INFO, TN_TYPE_INFO, TN_TYPE_LINK_STATE,
-        TN_TYPE_SET_POSE, TN_TYPE_POSE_TAKEN, TN_TYPE_SET_JOINT_ANGLES, TN_TYPE_HOLD,
-        TN_TYPE_VIBRATE, TN_TYPE_STAGE_POSE, TN_TYPE_COMMIT, TN_TYPE_STOP,
-        TN_TYPE_EMERGENCY_STOP, TN_TYPE_RESUME, TN_TYPE_HEARTBEAT, TN_TYPE_GET_STATE,
-        TN_TYPE_STREAM_STATE, TN_TYPE_STATE_REPORT, TN_TYPE_NEIGHBOUR_POSE,
-        TN_TYPE_SET_CALIBRATION, TN_TYPE_GET_CALIBRATION, TN_TYPE_CALIBRATION,
-        TN_TYPE_GET_CONFIG, TN_TYPE_SET_CONFIG, TN_TYPE_CONFIG_VALUE, TN_TYPE_ACK, TN_TYPE_NACK,
-        TN_TYPE_LINK_DISABLE};
+    uint8_t types[256];
+    unsigned n_types = 0, id;
     tn_rng rng;
     unsigned i;
     rng.s = seed;
+    for (id = 0; id < 256u; ++id) { /* every type of the generated catalogue, in id order */
+        if (tn_type_info_of((uint8_t)id) != NULL) types[n_types++] = (uint8_t)id;
+    }
     for (i = 0; i < count; ++i) {
         tn_body body;
         tn_header h;
         uint8_t out[TN_MAX_FRAME_WIRE_BYTES];
         size_t wire;
-        tn_body_random(types[i % (sizeof types)], &body, &rng);
+        tn_body_random(types[i % n_types], &body, &rng);
         h.flags = (uint8_t)tn_rng_uint(&rng, 0u, 255u);
         h.seq = (uint16_t)tn_rng_uint(&rng, 0u, 0xFFFFu);
         h.src = (uint16_t)tn_rng_uint(&rng, 0u, 0xFFFFu);
