@@ -26,6 +26,7 @@ import argparse
 import asyncio
 import contextlib
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -104,6 +105,15 @@ def register_serve(sim_sub: Any) -> None:
         help="mount tile (R,C) rotated K quarter turns CCW (repeatable)",
     )
     add_tile_option(s, "--missing", help="leave tile (R,C) out (repeatable)", repeat=True)
+    s.add_argument(
+        "--inject-fault",
+        type=fault_item,
+        action="append",
+        default=[],
+        metavar="R,C:LEG=KIND",
+        help="inject a motor fault into leg 0..2 of tile (R,C) at start: KIND encoder "
+        "(invalid readings), encoder-jump or stall (repeatable)",
+    )
     add_tile_option(s, "--usb-tile", help="the tile the USB cable is plugged into (default 0,0)")
     s.add_argument(
         "--own-loops",
@@ -161,15 +171,38 @@ def _add_object_options(s: argparse.ArgumentParser) -> None:
     )
 
 
+_FAULT_ITEM = re.compile(r"\s*(\d+)\s*,\s*(\d+)\s*:\s*(\d)\s*=\s*([a-zA-Z-]+)\s*")
+
+
+def fault_item(text: str) -> tuple[tuple[int, int], int, Any]:
+    """``"R,C:LEG=KIND"`` → ((row, col), leg 0..2, MotorFaultKind)."""
+    from sim.motors_faults import parse_kind
+
+    match = _FAULT_ITEM.fullmatch(text)
+    if match is None or int(match.group(3)) > 2:
+        raise argparse.ArgumentTypeError(
+            f"expected ROW,COL:LEG=KIND with LEG 0..2 and KIND encoder, encoder-jump or "
+            f"stall (e.g. 1,1:2=stall), got {text!r}"
+        )
+    try:
+        kind = parse_kind(match.group(4))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return (int(match.group(1)), int(match.group(2))), int(match.group(3)), kind
+
+
 def _array_config(args: argparse.Namespace) -> Any:
     from sim.bus import FaultModel
     from sim.virtual_array import VirtualArrayConfig
     from tilenet.geometry import ArrayGeometry
 
     rows, cols = args.array
-    for rc in [*args.missing, args.usb_tile, *(rc for rc, _ in args.yaw)]:
+    faulty = [rc for rc, _, _ in args.inject_fault]
+    for rc in [*args.missing, args.usb_tile, *(rc for rc, _ in args.yaw), *faulty]:
         if not (rc[0] < rows and rc[1] < cols):
             raise UsageError(f"tile {rc[0]},{rc[1]} is outside the {rows}x{cols} array")
+    if any(rc in args.missing for rc in faulty):
+        raise UsageError("--inject-fault names a --missing tile")
     if args.usb_tile in args.missing:
         raise UsageError(f"--usb-tile {args.usb_tile} cannot be --missing")
     if args.object is None and args.start is not None:
@@ -185,6 +218,7 @@ def _array_config(args: argparse.Namespace) -> Any:
         root=args.usb_tile,
         seed=args.seed,
         shared_ticker=not args.own_loops,
+        motor_faults=tuple(args.inject_fault),
     )
 
 

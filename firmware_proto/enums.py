@@ -12,6 +12,7 @@ __all__ = [
     "ConfigKey",
     "ConfigSpec",
     "Fault",
+    "MotorFaultKind",
     "NackCode",
     "TileMode",
 ]
@@ -47,6 +48,16 @@ class Capability(enum.IntFlag):
     STREAM_STATE = 0x04
     PERSISTENT_CALIBRATION = 0x08  #: SetCalibration survives a power cycle
     STAGE_COMMIT = 0x10
+    FAULT_INJECTION = 0x20  #: implements the test-only InjectMotorFault command
+
+
+class MotorFaultKind(enum.IntEnum):
+    """What the test-only InjectMotorFault makes one leg do (see docs/protocol.md)."""
+
+    NONE = 0  #: clear every injected fault of the leg
+    ENCODER_INVALID = 1  #: the leg's encoder reading becomes invalid (NaN: an error flag)
+    ENCODER_JUMP = 2  #: the reading jumps by a quarter turn (π/2) and stays offset
+    STALL = 3  #: the leg stops following its commands (jammed where it is)
 
 
 class TileMode(enum.IntEnum):
@@ -65,8 +76,8 @@ class Fault(enum.IntFlag):
     NONE = 0
     WATCHDOG_LATCHED = 0x01  #: heartbeat lost; safe hold until Resume
     ESTOP_LATCHED = 0x02  #: emergency stop; until Resume
-    ENCODER = 0x04  #: an encoder read failed or is implausible
-    MOTOR = 0x08  #: a driver fault
+    ENCODER = 0x04  #: an encoder reading invalid or a jump beyond the mechanism's speed
+    MOTOR = 0x08  #: a driver fault or a stall (following error beyond a bound for a time)
     NOT_CALIBRATED = 0x10  #: no calibration stored
     NOT_ENUMERATED = 0x20  #: no coordinate assigned yet
     SATURATED = 0x40  #: the current target was saturated to the workspace

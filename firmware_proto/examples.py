@@ -11,7 +11,7 @@ import math
 
 from firmware_proto import messages as m
 from firmware_proto.addresses import BROADCAST, HOST, LOCAL, Port, tile_address
-from firmware_proto.enums import ConfigKey, NackCode, TileMode
+from firmware_proto.enums import ConfigKey, MotorFaultKind, NackCode, TileMode
 from firmware_proto.header import Flags
 
 __all__ = ["examples"]
@@ -116,6 +116,7 @@ _EXAMPLES: tuple[m.Message, ...] = (
     m.Message(m.Ack(0x12, 3), seq=7, src=_T12, dst=HOST, flags=_RSP),
     m.Message(m.Nack(0x10, NackCode.UNREACHABLE_POSE, 3, 0), seq=6, src=_T12, dst=HOST, flags=_RSP),
     m.Message(m.LinkDisable(int(Port.E), True), seq=23, src=HOST, dst=_T12, flags=_REQ),
+    m.Message(m.InjectMotorFault(2, MotorFaultKind.STALL), seq=24, src=HOST, dst=_T12, flags=_REQ),
 )
 
 

@@ -5,6 +5,9 @@ bank (the motor model, integrated for every leg of an array at once) seen as
 the :class:`tilenet.motor_driver.MotorDriver` a tile agent drives: joint
 angles in and out under the driver's calibration, exactly as firmware would.
 :class:`RecordingDriver` wraps one to log every commanded setpoint.
+Both can have motor faults injected (a failed encoder, a jammed leg: see
+:mod:`sim.motors_faults`) with :meth:`SimMotorDriver.inject_encoder_fault`,
+:meth:`~SimMotorDriver.inject_stall` and :meth:`~SimMotorDriver.clear_motor_faults`.
 
 The bank's classes are re-exported here (``from sim.motors import SimMotors``).
 """
@@ -18,7 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.motor_bank import ExternalTorque, MotorParams, SimMotors
-from tilenet.motor_driver import Calibration, MotorDriverError
+from sim.motors_faults import InjectedFaults, MotorFaultKind
+from tilenet.motor_driver import Calibration, MotorDriverError, joint_from_raw
 
 __all__ = [
     "ExternalTorque",
@@ -30,6 +34,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+Vec3 = tuple[float, float, float]
 _TWO_PI = 2 * math.pi
 
 
@@ -65,7 +70,50 @@ class SimMotorDriver:
             )
         self._first = first
         self._idx = slice(first, first + 3)
+        #: Motor faults injected into this tile's legs (none at first).
+        self.injected = InjectedFaults()
         self.set_calibration(calibration or Calibration.identity())
+
+    # ------------------------------------------------------------------ fault injection
+
+    def inject_encoder_fault(
+        self, joint: int, kind: MotorFaultKind = MotorFaultKind.ENCODER_INVALID
+    ) -> None:
+        """Leg ``joint``'s encoder fails: ENCODER_INVALID (NaN readings) or
+        ENCODER_JUMP (readings offset by π/2 from now on)."""
+        if kind not in (MotorFaultKind.ENCODER_INVALID, MotorFaultKind.ENCODER_JUMP):
+            raise ValueError(
+                f"encoder fault: expected ENCODER_INVALID or ENCODER_JUMP, got {kind!r}"
+            )
+        self.injected.inject(joint, kind)
+
+    def inject_stall(self, joint: int) -> None:
+        """Leg ``joint`` jams where it is at the next command and follows no command."""
+        self.injected.inject(joint, MotorFaultKind.STALL)
+
+    def inject_motor_fault(self, joint: int, kind: MotorFaultKind) -> None:
+        """Any :class:`MotorFaultKind` into leg ``joint`` (NONE clears that leg)."""
+        self.injected.inject(joint, kind)
+
+    def clear_motor_faults(self, joint: int | None = None) -> None:
+        """Clear the injected faults of leg ``joint`` (every leg when None)."""
+        self.injected.clear(joint)
+
+    def _jam(self, theta: Vec3, velocity_ff: Vec3, now: float) -> tuple[Vec3, Vec3]:
+        """The command with every jammed leg held at its jam angle, zero feed-forward."""
+        inj = self.injected
+        self._bank.advance(now)
+        th, vf = list(theta), list(velocity_ff)
+        for j in inj.stalled:
+            raw = inj.jam_raw.get(j)
+            if raw is None:
+                raw = float(np.mod(self._bank.shaft_measured(self._idx)[j], _TWO_PI))
+                inj.jam_raw[j] = raw
+            raw3 = np.mod(self._bank.shaft_measured(self._idx), _TWO_PI)
+            raw3[j] = raw
+            th[j] = float(joint_from_raw(raw3, self._cal)[j])
+            vf[j] = 0.0
+        return (th[0], th[1], th[2]), (vf[0], vf[1], vf[2])
 
     @property
     def bank(self) -> SimMotors:
@@ -120,23 +168,32 @@ class SimMotorDriver:
                 f"command expects finite values, got theta={[t0, t1, t2]}, "
                 f"velocity_ff={[f0, f1, f2]}"
             )
-        self._bank.store_command(
-            self._first, (float(t0), float(t1), float(t2)), (float(f0), float(f1), float(f2)), now
-        )
+        cmd: Vec3 = (float(t0), float(t1), float(t2))
+        cmd_ff: Vec3 = (float(f0), float(f1), float(f2))
+        if self.injected.stalled:
+            cmd, cmd_ff = self._jam(cmd, cmd_ff, now)
+        self._bank.store_command(self._first, cmd, cmd_ff, now)
 
     def read_counts(self, now: float) -> NDArray[np.int64]:
-        """Encoder counts 0..16383 of the three motors."""
+        """Encoder counts 0..16383 of the three motors (the sensor's register: an
+        injected encoder fault shows in the angles, not here)."""
         self._bank.advance(now)
         return self._bank.counts(self._idx)
 
     def read_raw_angles(self, now: float) -> FloatArray:
         self._bank.advance(now)
         raw: FloatArray = np.mod(self._bank.shaft_measured(self._idx), _TWO_PI)
+        if self.injected.encoder:
+            return self.injected.falsify(raw, raw=True)
         return raw
 
     def read_angles(self, now: float) -> FloatArray:
-        """Measured joint angles (3,) rad, read-only: the encoders through the calibration."""
-        return self._bank.measured_joints(now)[self._idx]
+        """Measured joint angles (3,) rad, read-only: the encoders through the calibration
+        (falsified by an injected encoder fault)."""
+        joints = self._bank.measured_joints(now)[self._idx]
+        if self.injected.encoder:
+            return self.injected.falsify(joints, raw=False)
+        return joints
 
     def true_angles(self, now: float) -> FloatArray:
         """Unquantised joint angles of the simulated legs (rad), for tests and physics."""
@@ -166,6 +223,9 @@ class RecordingDriver:
 
     def read_angles(self, now: float) -> FloatArray:
         return self.inner.read_angles(now)
+
+    def inject_motor_fault(self, joint: int, kind: MotorFaultKind) -> None:
+        self.inner.inject_motor_fault(joint, kind)
 
     def read_raw_angles(self, now: float) -> FloatArray:
         return self.inner.read_raw_angles(now)

@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 
 from firmware_proto.addresses import Port, port_of_direction
 from firmware_proto.constants import DEFAULT_BAUD
-from firmware_proto.enums import TileMode
+from firmware_proto.enums import Capability, TileMode
 from firmware_proto.link import Link, LinkClosed
 from sim.array_wiring import (
     HOST_NODE,
@@ -71,6 +71,7 @@ from sim.array_wiring import (
 )
 from sim.bus import UART_LATENCY, USB_LATENCY, FaultModel, SimBus, SimLink
 from sim.motors import MotorParams, RecordingDriver, SetpointRecord, SimMotorDriver, SimMotors
+from sim.motors_faults import MotorFaultKind
 from sim.virtual_time import run_virtual
 from tilenet.agent import AgentConfig, AgentFaults, MemoryStore, TileAgent
 from tilenet.agent.faults import NO_FAULTS
@@ -108,8 +109,11 @@ class VirtualArrayConfig:
     ``rewire``: wiring mistakes (:class:`Rewire`). ``root``: the tile the host's
     USB is plugged into. ``seed``: the bus fault seed. ``neutral``: start pose
     (δ rad, φ rad, r mm; tile frame = array frame at φ = 0). ``motor_params``:
-    the motor model. ``record_setpoints``: keep every setpoint each driver
-    receives (:attr:`VirtualArray.setpoint_log`; costs memory, for tests).
+    the motor model. ``motor_faults``: motor faults injected at construction,
+    ``(tile, leg 0..2, kind)`` (:mod:`sim.motors_faults`; later ones with
+    ``va.drivers[rc].inject_stall(leg)`` etc.). ``record_setpoints``: keep
+    every setpoint each driver receives (:attr:`VirtualArray.setpoint_log`;
+    costs memory, for tests).
     ``shared_ticker``: tick every agent's setpoint loop from one
     :class:`tilenet.agent.ticker.SharedTicker` (default on: one wake-up per
     period for the whole array instead of one timer per tile). The tiles tick
@@ -134,6 +138,7 @@ class VirtualArrayConfig:
     seed: int = 0
     neutral: Pose = NEUTRAL_POSE
     motor_params: MotorParams | None = None
+    motor_faults: tuple[tuple[TileIndex, int, MotorFaultKind], ...] = ()
     record_setpoints: bool = False
     shared_ticker: bool = True
 
@@ -189,6 +194,7 @@ class VirtualArray:
             self.stores[rc] = MemoryStore()
             if cfg.record_setpoints:
                 self.setpoint_log[rc] = []
+        self._inject_motor_faults(cfg.motor_faults)
         self._links = wire_array(
             self.bus, geom, CableSpec(cfg.baud, cfg.latency, cfg.faults), cfg.rewire
         )
@@ -200,6 +206,9 @@ class VirtualArray:
         self.host: SimLink = host_end
         #: The shared setpoint ticker (``config.shared_ticker``), else None.
         self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
+        # The simulated motors can fake faults: the agents say so (InjectMotorFault).
+        caps = int(cfg.agent.capabilities | Capability.FAULT_INJECTION)
+        self._agent_config = cfg.agent.model_copy(update={"capabilities": caps})
         self.agents: dict[TileIndex, TileAgent] = {}
         for rc in self.coords:
             self.agents[rc] = self._make_agent(rc, self._links[rc])
@@ -207,6 +216,16 @@ class VirtualArray:
         self._tasks: dict[TileIndex, asyncio.Task[None]] = {}
         self._started_once = False
         self._ticker_task: asyncio.Task[None] | None = None
+
+    def _inject_motor_faults(
+        self, faults: tuple[tuple[TileIndex, int, MotorFaultKind], ...]
+    ) -> None:
+        for rc, leg, kind in faults:
+            if rc not in self.drivers:
+                raise ValueError(
+                    f"motor fault on tile {rc}: not a present tile of {self.rows}×{self.cols}"
+                )
+            self.drivers[rc].inject_motor_fault(leg, kind)
 
     def _new_bank(self, start_time: float) -> SimMotors:
         # The bank integrates from start_time: it must be the loop's clock at start,
@@ -228,7 +247,7 @@ class VirtualArray:
             links,
             driver,
             array=self.geometry,
-            config=cfg.agent,
+            config=self._agent_config,
             store=self.stores[rc],
             unique_id=b"sim" + bytes([r, c]),
             faults=cfg.tile_faults.get(rc, cfg.all_faults),

@@ -42,15 +42,15 @@ def test_passing_run_prints_a_line_per_case_and_writes_junit(
     assert code == 0, out
     assert "sim://1x1 (virtual time)" in out
     lines = [line for line in out.splitlines() if line[:4] in ("PASS", "FAIL", "SKIP", "ERRO")]
-    assert len(lines) == 24
+    assert len(lines) == 26
     bad_crc = next(line for line in lines if "framing.bad_crc" in line)
     assert bad_crc.startswith("PASS")
     assert "§" in bad_crc
     assert sum(line.startswith("SKIP") for line in lines) == 3  # multi-tile cases on a 1×1
-    assert "21 passed, 0 failed, 0 errors, 3 skipped on a 1×1 endpoint" in out
+    assert "23 passed, 0 failed, 0 errors, 3 skipped on a 1×1 endpoint" in out
     root = ET.parse(junit).getroot()
     assert root.tag == "testsuite"
-    assert root.get("tests") == "24"
+    assert root.get("tests") == "26"
     assert root.get("failures") == "0"
     assert root.get("skipped") == "3"
     case = root.find("testcase[@name='framing.bad_crc']")

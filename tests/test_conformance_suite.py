@@ -57,7 +57,7 @@ def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
 def test_healthy_4x4_passes_every_case() -> None:
     suite = run("sim://4x4")
     assert suite.shape == (4, 4)
-    assert len(suite.results) == 24
+    assert len(suite.results) == 26
     assert not not_passed(suite)
     # The whole run fits the budget in simulated seconds (issue: ~60 s).
     assert suite.duration_s < 60.0
@@ -79,6 +79,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     [
         ("sim://1x1", "accept_bad_crc", {"framing.bad_crc"}),
         ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
+        ("sim://1x1", "never_detect_stall", {"faults.stall"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("sim://1x1", "replay_other_requests", {"reliability.duplicate"}),
         ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),

@@ -41,6 +41,7 @@ TABLE: dict[type[m.Body], tuple[type[m.Body] | None, bool, bool, bool, bool]] = 
     m.GetConfig: (m.ConfigValue, True, False, True, False),
     m.SetConfig: (m.ConfigValue, False, False, True, False),
     m.LinkDisable: (None, False, False, True, False),
+    m.InjectMotorFault: (None, False, False, True, False),
 }
 LINK_LOCAL = {m.NeighbourPose, m.LinkState}
 QUERIES = {m.Ping, m.GetInfo, m.GetState, m.GetNeighbours, m.GetCalibration, m.GetConfig}

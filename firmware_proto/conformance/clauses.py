@@ -31,6 +31,7 @@ CLAUSES: dict[str, str] = {
     "enumeration": "§7.4",
     "states.estop": "§8.1",  # with §8.3 (latched until Resume)
     "states.watchdog": "§8.2",  # with §8.3
+    "states.motor_faults": "§8.6",  # InjectMotorFault §8.6.4
     "forwarding.unicast": "§9.1",
     "forwarding.broadcast": "§9.2",  # with §7.1 (never answered), §9.3 (never sent back)
     "forwarding.failover": "§9.1",  # 9.1.2 fail-over; LinkDisable §9.4

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Annotated
 
 from firmware_proto.addresses import MAX_COORD, Port
-from firmware_proto.enums import Capability
+from firmware_proto.enums import Capability, MotorFaultKind
 from firmware_proto.fields import Bool, Boolx, Bytes, Enum, Str, UInt, UIntx
 from firmware_proto.messages.body import LINK_LOCAL, REPLY, Body, register, request
 from firmware_proto.messages.common import GridCols, GridRows, RequestHops
@@ -20,6 +20,7 @@ __all__ = [
     "GetInfo",
     "GetNeighbours",
     "Info",
+    "InjectMotorFault",
     "LinkDisable",
     "LinkState",
     "NeighbourReport",
@@ -188,3 +189,20 @@ class LinkDisable(Body):
 
     port: Annotated[int, UInt(0, 3, "", "physical port N=0,E=1,S=2,W=3")]
     disabled: Annotated[bool, Bool("true = cut, false = restore")] = True
+
+
+@register(0x39)
+@dataclass(frozen=True, slots=True)
+class InjectMotorFault(Body):
+    """TEST ONLY (Capability.FAULT_INJECTION): make leg ``joint`` misbehave as ``kind``.
+
+    The fault is in what the tile's fault detection sees (encoder readings) or in
+    the setpoints its motor receives (a stalled leg is sent its own position): an
+    injection can only make a leg hold still, never move it. NONE clears the leg.
+    Without the capability → Nack NOT_CAPABLE.
+    """
+
+    CONTRACT = request()
+
+    joint: Annotated[int, UInt(0, 2, "", "leg 0..2 (θ₁..θ₃)")]
+    kind: Annotated[MotorFaultKind, Enum(MotorFaultKind, "fault to inject; NONE clears the leg")]

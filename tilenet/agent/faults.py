@@ -25,6 +25,9 @@ flag                       what is wrapped, and the rule it breaks
 ``never_latch_heartbeat``  the Heartbeat entry of the handler table
                            (:func:`never_latching`): heartbeat loss still puts the tile
                            in safe hold, but the next heartbeat clears the latch
+``never_detect_stall``     the motor fault watch (:meth:`AgentFaults.motor_watch`): its
+                           stall time is infinite, so a jammed leg is never reported
+                           (the encoder rule still holds)
 =========================  ===========================================================
 
 :class:`AgentFaults` builds each part for the agent (a conforming part when its
@@ -48,6 +51,7 @@ from firmware_proto.errors import CobsError, CrcError, ProtocolError
 from firmware_proto.header import Header
 from firmware_proto.messages import Message
 from tilenet.agent.context import AgentContext, Handler, Reply
+from tilenet.agent.motor_faults import MOTOR_FAULT_LIMITS, MotorWatch
 from tilenet.agent.network import Network
 from tilenet.agent.ports import PortState
 from tilenet.agent.receive import deliver
@@ -203,6 +207,7 @@ class AgentFaults:
     replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
+    never_detect_stall: bool = False
 
     @property
     def any(self) -> bool:
@@ -213,6 +218,7 @@ class AgentFaults:
             or self.replay_other_requests
             or self.forward_to_arrival_port
             or self.never_latch_heartbeat
+            or self.never_detect_stall
         )
 
     def decoder(self, counters: AgentCounters) -> Decoder:
@@ -230,6 +236,12 @@ class AgentFaults:
         if self.replay_other_requests:
             return SeqOnlyReplyCache(capacity)
         return ReplyCache(capacity)
+
+    def motor_watch(self) -> MotorWatch:
+        """The motor fault watch (encoder and stall rules)."""
+        if self.never_detect_stall:
+            return MotorWatch(MOTOR_FAULT_LIMITS.without_stall_detection())
+        return MotorWatch()
 
     def receive(self, receive: Receive) -> Receive:
         """The receive path's entry for decoded frames."""

@@ -30,7 +30,7 @@ import structlog
 from firmware_proto import messages as m
 from firmware_proto.addresses import LOCAL
 from firmware_proto.codec import encode
-from firmware_proto.enums import NackCode
+from firmware_proto.enums import Fault, NackCode
 from firmware_proto.messages import Message
 from tilenet.agent.errors import Refused
 from tilenet.agent.network import Network
@@ -133,10 +133,19 @@ class Motion:
     # ------------------------------------------------------------------ trajectories
 
     def hold_measured(self, now: float) -> None:
-        """Safe hold: a fresh generator holding the measured angles (clipped to the limits)."""
+        """Safe hold: a fresh generator holding the measured angles (clipped to the limits).
+
+        An untrusted reading — not finite, or any while an encoder fault is
+        latched — is not held: the last valid one (``st.measured``) is. The motor
+        fault watch restarts from here (a new calibration changes every reading
+        at once).
+        """
         st = self.st
-        measured = np.asarray(self.driver.read_angles(now), dtype=np.float64)
-        st.measured = measured
+        reading = np.asarray(self.driver.read_angles(now), dtype=np.float64)
+        if not st.motor.fault & Fault.ENCODER and bool(np.all(np.isfinite(reading))):
+            st.measured = reading
+        measured = st.measured
+        st.motor.rebase((float(measured[0]), float(measured[1]), float(measured[2])), now)
         theta0 = np.clip(measured, st.tile.theta_min, st.tile.theta_max)
         st.generator = SetpointGenerator(st.tile, theta0, now, rate_hz=1.0 / st.period)
         st.pending = None

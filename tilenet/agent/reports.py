@@ -45,6 +45,7 @@ def _faults(ctx: AgentContext) -> Fault:
         faults |= Fault.NOT_ENUMERATED
     if st.saturated:
         faults |= Fault.SATURATED
+    faults |= st.motor.fault
     return faults
 
 

@@ -6,7 +6,11 @@ a simulator's shared :class:`~tilenet.agent.ticker.SharedTicker`). In order:
 
 1. a committed move whose start time has come starts (Motion service);
 2. the setpoint generator emits the period's setpoint (θ never outside the
-   limits) and the motor driver is commanded; the encoders are read back;
+   limits) and the motor driver is commanded; the encoders are read back and
+   checked (:mod:`tilenet.agent.motor_faults`): an encoder fault or a stall
+   holds the last valid reading and latches (:func:`motor_fault_trip`). While
+   an encoder fault is latched the readings are not trusted: ``st.measured``
+   keeps the last valid one;
 3. the heartbeat watchdog is checked: a trip holds the measured angles and
    latches (:func:`watchdog_trip`);
 4. every ``neighbour_period``, housekeeping: link liveness, NeighbourPose on
@@ -18,12 +22,15 @@ Nothing awaits; time is the loop time passed in (s).
 
 from __future__ import annotations
 
+import math
+
 import structlog
 
+from firmware_proto.enums import Fault
 from tilenet.agent.context import AgentContext
 from tilenet.agent.reports import send_state
 
-__all__ = ["housekeeping", "tick", "watchdog_trip"]
+__all__ = ["housekeeping", "motor_fault_trip", "tick", "watchdog_trip"]
 
 _log = structlog.get_logger("tilenet.agent")
 
@@ -41,7 +48,18 @@ def tick(ctx: AgentContext, now: float) -> None:
     st.setpoint = sp
     driver = ctx.motion.driver
     driver.command(sp.theta, sp.velocity_ff, now)
-    st.measured = driver.read_angles(now)
+    reading = driver.read_angles(now)
+    watch = st.motor
+    if not watch.fault:
+        th = sp.theta.tolist()
+        r0, r1, r2 = reading.tolist()
+        fault = watch.check((th[0], th[1], th[2]), (r0, r1, r2), now, lambda: driver.energised)
+        if fault:
+            motor_fault_trip(ctx, fault, now)
+        else:
+            st.measured = reading
+    elif not watch.fault & Fault.ENCODER and math.isfinite(float(reading.sum())):
+        st.measured = reading
     st.counters.ticks += 1
     wd = st.watchdog
     deadline = wd.deadline
@@ -63,6 +81,19 @@ def housekeeping(ctx: AgentContext, now: float) -> None:
     ctx.motion.announce(now)
     if now >= st.next_link_state:
         ctx.net.send_link_state(now)
+
+
+def motor_fault_trip(ctx: AgentContext, fault: Fault, now: float) -> None:
+    """An encoder fault or a stall latched: hold the last valid reading (unless
+    already stopping after an e-stop), discard staged and pending moves."""
+    st = ctx.st
+    joint = st.motor.joint
+    _log.warning("motor_fault", tile=st.name, fault=fault.name, joint=joint, t=now)
+    gen = st.generator
+    st.staged = None
+    if gen is None or not gen.estopped:
+        ctx.motion.hold_here(now)
+    st.safe_hold = True
 
 
 def watchdog_trip(ctx: AgentContext, now: float) -> None:

@@ -13,7 +13,7 @@ port I/O (:mod:`tilenet.agent.network`) and the setpoint loop
 * ports and routing — the five :class:`~tilenet.agent.ports.PortState`, the up
   links, the neighbours' link states, the route context, the broadcast
   de-duplication cache, the neighbour pose table, the outgoing sequence counter;
-* latches and reports — heartbeat watchdog, state stream pacer;
+* latches and reports — heartbeat watchdog, motor fault watch, state stream pacer;
 * motion — the setpoint generator (trajectory), last setpoint, measured
   angles, target and current pose, staged and pending moves, flags;
 * counters.
@@ -43,6 +43,7 @@ from firmware_proto.enums import ConfigKey, TileMode
 from firmware_proto.errors import ERROR_KINDS
 from firmware_proto.routing import RouteContext
 from tilenet.agent.config import AgentConfig
+from tilenet.agent.motor_faults import MotorWatch
 from tilenet.agent.neighbours import NeighbourTable
 from tilenet.agent.ports import CARDINAL, PortState
 from tilenet.agent.staging import PendingStart, Staged
@@ -127,6 +128,8 @@ class AgentState:
     # -- latches and reports
     watchdog: HeartbeatWatchdog = field(default_factory=lambda: HeartbeatWatchdog(0.5))
     stream: StreamPacer = field(default_factory=StreamPacer)
+    #: Motor fault detection (encoder, stall) and its latch.
+    motor: MotorWatch = field(default_factory=MotorWatch)
     #: Where the state stream goes (the StreamState sender).
     stream_dst: int = HOST
     # -- motion
@@ -192,16 +195,16 @@ class AgentState:
 
     @property
     def latched(self) -> bool:
-        """Emergency-stop or watchdog latch set (motion requests are refused)."""
+        """Emergency-stop, watchdog or motor-fault latch set (motion requests are refused)."""
         gen = self.generator
-        return self.watchdog.latched or (gen is not None and gen.estopped)
+        return self.watchdog.latched or bool(self.motor.fault) or (gen is not None and gen.estopped)
 
     @property
     def mode(self) -> TileMode:
         gen = self.generator
         if gen is not None and gen.estopped:
             return TileMode.ESTOP
-        if self.watchdog.latched or self.safe_hold:
+        if self.watchdog.latched or self.safe_hold or self.motor.fault:
             return TileMode.SAFE_HOLD
         if gen is not None and gen.mode is Mode.VIBRATE:
             return TileMode.VIBRATING

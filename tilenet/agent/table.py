@@ -50,5 +50,6 @@ HANDLERS: Mapping[type[m.Body], Handler] = MappingProxyType(
         m.GetConfig: config.handle_get_config,
         m.SetConfig: config.handle_set_config,
         m.LinkDisable: link_test.handle_link_disable,
+        m.InjectMotorFault: link_test.handle_inject_motor_fault,
     }
 )

@@ -102,6 +102,7 @@ class TileAgent:
         }
         st = AgentState.create(name, cfg, array or ArrayGeometry(), bytes(unique_id), ports)
         st.counters = counters
+        st.motor = faults.motor_watch()
         net = faults.network(st)
         self.state = st
         self.faults = faults

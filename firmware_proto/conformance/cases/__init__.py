@@ -10,6 +10,7 @@ from __future__ import annotations
 from firmware_proto.conformance.cases import (  # noqa: F401  (registration by import)
     answers,
     enumeration,
+    faults,
     framing,
     identity,
     motion,

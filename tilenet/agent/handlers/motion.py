@@ -140,10 +140,17 @@ def handle_emergency_stop(ctx: AgentContext, msg: Message, ps: PortState, now: f
 
 
 def handle_resume(ctx: AgentContext, msg: Message, ps: PortState, now: float) -> Reply:
-    """Clear the watchdog and emergency-stop latches."""
-    gen = ctx.st.generator
+    """Clear the watchdog and emergency-stop latches, and a motor fault whose cause
+    is gone (:meth:`~tilenet.agent.motor_faults.MotorWatch.resume`)."""
+    st = ctx.st
+    gen = st.generator
     assert gen is not None
-    ctx.st.watchdog.resume()
+    st.watchdog.resume()
     if gen.estopped:
         gen.release(now)
+    if st.motor.fault:
+        r = ctx.motion.driver.read_angles(now).tolist()
+        h = st.measured.tolist()
+        if st.motor.resume((r[0], r[1], r[2]), (h[0], h[1], h[2]), now):
+            ctx.motion.hold_here(now)
     return None
