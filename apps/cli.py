@@ -28,6 +28,7 @@ COMMANDS: tuple[str, ...] = (
     "apps.discover_cmd",
     "apps.tile_cmd",
     "apps.array_cmd",
+    "apps.check_cmd",
     "apps.sim_cmd",
     "apps.run_cmd",
     "apps.calibrate_cmd",
