@@ -16,7 +16,13 @@ import pytest
 from firmware_proto.addresses import BROADCAST
 from firmware_proto.codec import Decoder, encode
 from firmware_proto.conformance.endpoint import SuiteOptions
-from firmware_proto.conformance.runner import Outcome, SuiteResult, run_suite_sync, select_cases
+from firmware_proto.conformance.runner import (
+    Outcome,
+    SuiteResult,
+    all_cases,
+    run_suite_sync,
+    select_cases,
+)
 from firmware_proto.header import Flags
 from firmware_proto.link import register_scheme
 from firmware_proto.link.registry import _registered
@@ -25,7 +31,13 @@ from sim.link_scheme import parse_sim_url
 from sim.virtual_array import VirtualArrayConfig, open_sim_array_link
 from tilenet.agent import AgentFaults
 
-MULTI_TILE = {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"}
+MULTI_TILE = {
+    "forwarding.farthest",
+    "forwarding.broadcast",
+    "forwarding.link_cut",
+    "forwarding.hop_limit",
+    "motion.strain_limit",
+}
 
 
 def run(url: str, faults: AgentFaults | None = None) -> SuiteResult:
@@ -57,7 +69,7 @@ def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
 def test_healthy_4x4_passes_every_case() -> None:
     suite = run("sim://4x4")
     assert suite.shape == (4, 4)
-    assert len(suite.results) == 27
+    assert len(suite.results) == len(all_cases())  # one result per case, none lost
     assert not not_passed(suite)
     # The whole run fits the budget in simulated seconds (issue: ~60 s).
     assert suite.duration_s < 60.0
@@ -70,7 +82,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     options = SuiteOptions("sim://3x3", link_options={"yaws": yaws})
     cases = select_cases(["enumeration.*", "motion.set_pose", "forwarding.*", "stage_commit.*"])
     suite = run_suite_sync(options, cases)
-    assert len(suite.results) == 6
+    assert len(suite.results) == len(cases) == 8  # + forwarding.hop_limit, .no_route
     assert not not_passed(suite)
 
 
@@ -83,14 +95,30 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
         ("sim://1x1", "refuse_identify_when_latched", {"messages.identify"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("sim://1x1", "replay_other_requests", {"reliability.duplicate"}),
-        ("sim://1x2", "forward_to_arrival_port", {"forwarding.farthest", "forwarding.broadcast"}),
+        # The echoed frames also reach the host as extra replies and extra route drops,
+        # which the hop-limit and no-route cases see.
+        (
+            "sim://1x2",
+            "forward_to_arrival_port",
+            {
+                "forwarding.farthest",
+                "forwarding.broadcast",
+                "forwarding.hop_limit",
+                "forwarding.no_route",
+            },
+        ),
         # On a grid with cycles the echoes also come back around the loop (each tile
         # echoes a frame once): the detour of link_cut shows them too, and only the
         # forwarding cases may fail (the stream case counts distinct frames).
         (
             "sim://2x2",
             "forward_to_arrival_port",
-            {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"},
+            {
+                "forwarding.farthest",
+                "forwarding.broadcast",
+                "forwarding.link_cut",
+                "forwarding.hop_limit",
+            },
         ),
     ],
 )

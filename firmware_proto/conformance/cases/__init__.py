@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from firmware_proto.conformance.cases import (  # noqa: F401  (registration by import)
     answers,
+    bodies,
+    commands,
+    drops,
     enumeration,
     faults,
     framing,
@@ -16,6 +19,8 @@ from firmware_proto.conformance.cases import (  # noqa: F401  (registration by i
     motion,
     reliability,
     routing,
+    settings,
+    strain,
     streaming,
     watchdog,
 )
