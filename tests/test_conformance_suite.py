@@ -91,6 +91,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     [
         ("sim://1x1", "accept_bad_crc", {"framing.bad_crc"}),
         ("sim://1x1", "never_latch_heartbeat", {"states.heartbeat_loss"}),
+        ("sim://1x1", "never_detect_stall", {"faults.stall"}),
         ("sim://1x1", "refuse_identify_when_latched", {"messages.identify"}),
         ("sim://2x2", "execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("sim://1x1", "replay_other_requests", {"reliability.duplicate"}),

@@ -64,6 +64,16 @@ static bool tn_is_nack_code(uint32_t v)
     }
 }
 
+static bool tn_is_inject_motor_fault_kind(uint32_t v)
+{
+    switch (v) {
+    case 0u: case 1u: case 2u: case 3u:
+        return true;
+    default:
+        return false;
+    }
+}
+
 static bool dec_enumerate(tn_mp_reader *r, tn_msg_enumerate *m)
 {
     uint32_t u;
@@ -599,6 +609,24 @@ static void enc_link_disable(tn_mp_writer *w, const tn_msg_link_disable *m)
     tn_mp_put_bool(w, m->disabled);
 }
 
+static bool dec_inject_motor_fault(tn_mp_reader *r, tn_msg_inject_motor_fault *m)
+{
+    uint32_t u;
+    if (!tn_mp_get_array(r, 2u)) return false;
+    if (!tn_mp_get_uint(r, &u, 0u, 2u)) return false;
+    m->joint = (uint8_t)u;
+    if (!tn_mp_get_uint(r, &u, 0u, 255u) || !tn_is_inject_motor_fault_kind(u)) return false;
+    m->kind = (uint8_t)u;
+    return true;
+}
+
+static void enc_inject_motor_fault(tn_mp_writer *w, const tn_msg_inject_motor_fault *m)
+{
+    tn_mp_put_array(w, 2u);
+    tn_mp_put_uint(w, m->joint);
+    tn_mp_put_uint(w, m->kind);
+}
+
 const tn_config_spec tn_config_specs[TN_CFG_COUNT + 1u] = {
     {0.0f, 0.0f, 0.0f},
     {0.0f, 0x1.38c354p+0f, 0.0f}, /* THETA_MIN: 0..1.22173 rad, default 0 */
@@ -650,6 +678,7 @@ static const tn_type_info type_infos[TN_N_TYPES] = {
     {TN_TYPE_ACK, TN_SCHEMA_ACK, 2u, TN_ROLE_REPLY, 0u, false, false, false, false, "Ack"},
     {TN_TYPE_NACK, TN_SCHEMA_NACK, 4u, TN_ROLE_REPLY, 0u, false, false, false, false, "Nack"},
     {TN_TYPE_LINK_DISABLE, TN_SCHEMA_LINK_DISABLE, 2u, TN_ROLE_REQUEST, 0u, false, false, true, false, "LinkDisable"},
+    {TN_TYPE_INJECT_MOTOR_FAULT, TN_SCHEMA_INJECT_MOTOR_FAULT, 2u, TN_ROLE_REQUEST, 0u, false, false, true, false, "InjectMotorFault"},
 };
 
 const tn_type_info *tn_type_info_of(uint8_t type)
@@ -702,6 +731,7 @@ bool tn_body_decode(uint8_t type, const uint8_t *data, size_t len, tn_body *out)
     case TN_TYPE_ACK: ok = dec_ack(&r, &out->as.ack); break;
     case TN_TYPE_NACK: ok = dec_nack(&r, &out->as.nack); break;
     case TN_TYPE_LINK_DISABLE: ok = dec_link_disable(&r, &out->as.link_disable); break;
+    case TN_TYPE_INJECT_MOTOR_FAULT: ok = dec_inject_motor_fault(&r, &out->as.inject_motor_fault); break;
     default: ok = false; break;
     }
     return ok && tn_mp_reader_done(&r);
@@ -746,6 +776,7 @@ size_t tn_body_encode(const tn_body *body, uint8_t *out, size_t cap)
     case TN_TYPE_ACK: enc_ack(&w, &body->as.ack); break;
     case TN_TYPE_NACK: enc_nack(&w, &body->as.nack); break;
     case TN_TYPE_LINK_DISABLE: enc_link_disable(&w, &body->as.link_disable); break;
+    case TN_TYPE_INJECT_MOTOR_FAULT: enc_inject_motor_fault(&w, &body->as.inject_motor_fault); break;
     default: return 0;
     }
     return tn_mp_writer_length(&w);

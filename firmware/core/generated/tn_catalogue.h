@@ -9,7 +9,7 @@
 
 /* ---- protocol constants (firmware_proto.header, constants, codec) ---- */
 #define TN_PROTOCOL_VERSION 1u
-#define TN_SCHEMA_FINGERPRINT 0x81D2F3D9u
+#define TN_SCHEMA_FINGERPRINT 0x3F7D562Eu
 #define TN_HEADER_SIZE 12u
 #define TN_CRC_SIZE 4u
 #define TN_CRC_CHECK_VALUE 0xCBF43926u
@@ -79,6 +79,7 @@
 #define TN_CAP_STREAM_STATE 0x04u
 #define TN_CAP_PERSISTENT_CALIBRATION 0x08u
 #define TN_CAP_STAGE_COMMIT 0x10u
+#define TN_CAP_FAULT_INJECTION 0x20u
 #define TN_MODE_IDLE 0u
 #define TN_MODE_MOVING 1u
 #define TN_MODE_VIBRATING 2u
@@ -174,7 +175,9 @@
 #define TN_SCHEMA_NACK 0x06u
 #define TN_TYPE_LINK_DISABLE 0x38u
 #define TN_SCHEMA_LINK_DISABLE 0x03u
-#define TN_N_TYPES 34u
+#define TN_TYPE_INJECT_MOTOR_FAULT 0x39u
+#define TN_SCHEMA_INJECT_MOTOR_FAULT 0xE4u
+#define TN_N_TYPES 35u
 
 /* ---- message bodies: one struct per type, fields in catalogue order ---- */
 /* 0x01 Enumerate: Host → the tile on its USB (dst LOCAL): you are the enumeration root. */
@@ -346,6 +349,11 @@ typedef struct {
     uint8_t port; /* -, 0..3 */
     bool disabled;
 } tn_msg_link_disable;
+/* 0x39 InjectMotorFault: TEST ONLY (Capability.FAULT_INJECTION): make leg ``joint`` misbehave as ``kind``. */
+typedef struct {
+    uint8_t joint; /* -, 0..2 */
+    uint8_t kind; /* MotorFaultKind: NONE=0, ENCODER_INVALID=1, ENCODER_JUMP=2, STALL=3 */
+} tn_msg_inject_motor_fault;
 
 /* One decoded body: `type` selects the member of `as` (empty bodies have none). */
 typedef struct {
@@ -376,6 +384,7 @@ typedef struct {
         tn_msg_ack ack;
         tn_msg_nack nack;
         tn_msg_link_disable link_disable;
+        tn_msg_inject_motor_fault inject_motor_fault;
     } as;
 } tn_body;
 

@@ -227,6 +227,13 @@ void tn_body_random(uint8_t type, tn_body *b, tn_rng *rng)
         m->disabled = tn_rng_uint(rng, 0u, 1u) != 0u;
         break;
     }
+    case TN_TYPE_INJECT_MOTOR_FAULT: {
+        tn_msg_inject_motor_fault *m = &b->as.inject_motor_fault;
+        m->joint = (uint8_t)tn_rng_uint(rng, 0u, 2u);
+        { static const uint8_t members[4] = {0u, 1u, 2u, 3u};
+          m->kind = members[tn_rng_uint(rng, 0u, 3u)]; }
+        break;
+    }
     default: break;
     }
 }
