@@ -148,7 +148,7 @@ tn_reply handle_resume(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t
     if (t->motor.fault) {
         float reading[3];
         tn_read_encoders(t, reading);
-        if (tn_motor_watch_resume(&t->motor, reading, now)) tn_hold_here(t, now);
+        if (tn_motor_watch_resume(&t->motor, reading, t->measured, now)) tn_hold_here(t, now);
     }
     return tn_answer_none();
 }

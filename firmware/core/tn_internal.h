@@ -50,6 +50,8 @@ tn_reply handle_set_calibration(tn_tile *t, const tn_message *msg, uint8_t port,
 tn_reply handle_get_calibration(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_get_config(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 tn_reply handle_set_config(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
+tn_reply handle_inject_motor_fault(tn_tile *t, const tn_message *msg, uint8_t port,
+                                   uint64_t now);
 tn_reply handle_link_disable(tn_tile *t, const tn_message *msg, uint8_t port, uint64_t now);
 
 /* receive (tn_receive.c): receive.on_message / deliver / on_error */

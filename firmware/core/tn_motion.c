@@ -109,7 +109,9 @@ void tn_hold_measured(tn_tile *t, uint64_t now)
 {
     float theta0[3];
     int i;
-    tn_read_measured(t); /* an invalid reading is not held: the last valid one is */
+    /* An untrusted reading (invalid, or any while ENCODER is latched) is not held: the
+     * last valid one is. */
+    if (!(t->motor.fault & TN_FAULT_ENCODER)) tn_read_measured(t);
     tn_motor_watch_rebase(&t->motor, t->measured, now);
     for (i = 0; i < 3; ++i) {
         theta0[i] = clampf(t->measured[i], t->geometry.theta_min, t->geometry.theta_max);

@@ -87,10 +87,17 @@ void tn_motor_watch_rebase(tn_motor_watch *w, const float reading[3], uint64_t n
     memset(w->over, 0, sizeof w->over);
 }
 
-bool tn_motor_watch_resume(tn_motor_watch *w, const float reading[3], uint64_t now)
+bool tn_motor_watch_resume(tn_motor_watch *w, const float reading[3], const float held[3],
+                           uint64_t now)
 {
+    int i;
     if (!w->fault) return true;
-    if (!tn_readings_valid(reading)) return false;
+    if (w->fault & TN_FAULT_ENCODER) {
+        if (!tn_readings_valid(reading)) return false;
+        for (i = 0; i < 3; ++i) {
+            if (wrapped_abs(reading[i] - held[i]) > TN_STALL_ERROR) return false;
+        }
+    }
     w->fault = 0u;
     w->joint = TN_NO_JOINT;
     tn_motor_watch_rebase(w, reading, now);

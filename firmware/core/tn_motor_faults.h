@@ -35,9 +35,11 @@ uint8_t tn_motor_watch_check(tn_motor_watch *w, const float commanded[3], const 
 /* A new hold or calibration: the jump check restarts from `reading` (if valid), the
  * following errors from zero; a latched fault stays. */
 void tn_motor_watch_rebase(tn_motor_watch *w, const float reading[3], uint64_t now);
-/* Resume: clear the latch if the cause is gone (ENCODER: every reading valid now; MOTOR:
- * always). True when no fault remains. */
-bool tn_motor_watch_resume(tn_motor_watch *w, const float reading[3], uint64_t now);
+/* Resume: clear the latch if the cause is gone; true when no fault remains. ENCODER
+ * clears only when every reading is valid and within TN_STALL_ERROR of `held` (the last
+ * valid reading, what the tile has held since the trip); MOTOR always clears. */
+bool tn_motor_watch_resume(tn_motor_watch *w, const float reading[3], const float held[3],
+                           uint64_t now);
 bool tn_readings_valid(const float reading[3]);
 
 #endif /* TN_MOTOR_FAULTS_H */

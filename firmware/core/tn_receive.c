@@ -60,7 +60,7 @@ static bool success_answer(const tn_message *msg, const tn_type_info *info, cons
 
 /* Run the handler under the latch rule; the answer (false: none). */
 static bool execute(tn_tile *t, tn_handler handler, const tn_type_info *info, uint8_t port,
-                    const tn_message *msg, uint64_t now, tn_body *out)
+                    const tn_message *msg, uint64_t now, bool repeat, tn_body *out)
 {
     tn_reply r;
     if (info->motion && tn_latched(t)) {
@@ -74,8 +74,11 @@ static bool execute(tn_tile *t, tn_handler handler, const tn_type_info *info, ui
         nack_body(out, msg->h.type, r.code, msg->h.hops, r.detail);
         return true;
     }
-    /* §7.2.1: requests carried out, queries included; Assign (link-local) is not counted. */
-    if (info->role == TN_ROLE_REQUEST && msg->h.type != TN_TYPE_ASSIGN) t->counters.executed += 1u;
+    /* §7.2.1: requests carried out, queries included; Assign (link-local) and a repeated
+     * query (answered afresh, a duplicate) are not counted. */
+    if (info->role == TN_ROLE_REQUEST && msg->h.type != TN_TYPE_ASSIGN && !repeat) {
+        t->counters.executed += 1u;
+    }
     return success_answer(msg, info, &r, out);
 }
 
@@ -86,7 +89,7 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
     const tn_type_info *info = tn_type_info_of(msg->h.type);
     tn_handler handler = tn_handler_of(msg->h.type);
     tn_body answer;
-    bool answered, dedup;
+    bool answered, dedup, repeat = false;
     uint32_t crc = 0;
     if ((msg->h.flags & TN_FLAG_RESPONSE) || info == NULL || handler == NULL) {
         t->counters.responses_ignored += 1u;
@@ -108,7 +111,12 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
             return;
         }
     }
-    answered = execute(t, handler, info, port, msg, now, &answer);
+    if (info->dedup && info->query && msg->h.dst != TN_ADDR_BROADCAST) {
+        crc = tn_crc32(0, raw + TN_HEADER_SIZE, (size_t)msg->raw_len - TN_HEADER_SIZE - TN_CRC_SIZE);
+        repeat = tn_query_seen(&t->queries, msg->h.src, msg->h.seq, msg->h.type, crc, now_ms(now));
+        if (repeat) t->counters.duplicates += 1u;
+    }
+    answered = execute(t, handler, info, port, msg, now, repeat, &answer);
     if (dedup) {
         uint8_t bytes[TN_REPLY_BODY_MAX];
         size_t n = answered ? tn_body_encode(&answer, bytes, sizeof bytes) : 0u;

@@ -31,6 +31,31 @@ bool tn_flood_seen(tn_flood_filter *f, uint16_t src, uint16_t seq, uint32_t now_
     return false;
 }
 
+bool tn_query_seen(tn_query_filter *f, uint16_t src, uint16_t seq, uint8_t type,
+                   uint32_t body_crc, uint32_t now_ms)
+{
+    uint16_t i, idx;
+    tn_query_entry *n;
+    for (i = 0; i < f->count; ++i) {
+        const tn_query_entry *e;
+        idx = (uint16_t)((f->head + TN_QUERY_ENTRIES - 1u - i) % TN_QUERY_ENTRIES);
+        e = &f->e[idx];
+        if (!live(e->t_ms, now_ms)) break;
+        if (e->src == src && e->seq == seq && e->type == type && e->body_crc == body_crc) {
+            return true;
+        }
+    }
+    n = &f->e[f->head];
+    n->src = src;
+    n->seq = seq;
+    n->type = type;
+    n->body_crc = body_crc;
+    n->t_ms = now_ms;
+    f->head = (uint16_t)((f->head + 1u) % TN_QUERY_ENTRIES);
+    if (f->count < TN_QUERY_ENTRIES) f->count += 1u;
+    return false;
+}
+
 void tn_reply_cache_init(tn_reply_cache *c)
 {
     memset(c, 0, sizeof *c);

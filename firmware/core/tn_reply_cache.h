@@ -13,7 +13,12 @@
  * commands per window — 32 commands/s to one tile over 2 s, and far more over the 0.41 s a
  * sender actually retransmits (§11.1); past that the oldest entry is forgotten first and a
  * very late retransmission of it would run again. A different request reusing a (src, seq)
- * replaces the entry. Times are ms (uint32, wrap-safe differences).
+ * replaces the entry.
+ *
+ * Query filter: the last TN_QUERY_ENTRIES queries (src, seq, type, body CRC) of the
+ * window, no reply: a retransmitted query is answered afresh but counted a duplicate, not
+ * executed again (StateReport.executed, §7.2.1). 16 bytes an entry.
+ * Times are ms (uint32, wrap-safe differences).
  */
 #ifndef TN_REPLY_CACHE_H
 #define TN_REPLY_CACHE_H
@@ -26,6 +31,9 @@
 #endif
 #ifndef TN_REPLY_ENTRIES
 #define TN_REPLY_ENTRIES 64u
+#endif
+#ifndef TN_QUERY_ENTRIES
+#define TN_QUERY_ENTRIES 16u
 #endif
 #define TN_REPLY_BODY_MAX 24u
 #define TN_DEDUP_WINDOW_MS 2000u
@@ -54,6 +62,23 @@ typedef struct {
 typedef struct {
     tn_reply_entry e[TN_REPLY_ENTRIES];
 } tn_reply_cache;
+
+typedef struct {
+    uint16_t src, seq;
+    uint8_t type;
+    uint32_t body_crc;
+    uint32_t t_ms;
+} tn_query_entry;
+
+typedef struct {
+    tn_query_entry e[TN_QUERY_ENTRIES];
+    uint16_t head, count;
+} tn_query_filter;
+
+/* True if the same query (src, seq, type, body CRC) was seen within the window; otherwise
+ * record it (the oldest is forgotten first) and return false. */
+bool tn_query_seen(tn_query_filter *f, uint16_t src, uint16_t seq, uint8_t type,
+                   uint32_t body_crc, uint32_t now_ms);
 
 void tn_flood_init(tn_flood_filter *f);
 /* True if (src, seq) was seen within the window; otherwise record it and return false. */

@@ -33,6 +33,7 @@ void tn_state_report(tn_tile *t, tn_body *out)
     if (!t->calibrated) faults |= TN_FAULT_NOT_CALIBRATED;
     if (!tn_enumerated(t)) faults |= TN_FAULT_NOT_ENUMERATED;
     if (t->saturated) faults |= TN_FAULT_SATURATED;
+    faults |= t->motor.fault; /* ENCODER / MOTOR, latched until Resume */
     tn_current_pose_now(t, pose);
     s->delta = pose[0];
     s->phi = pose[1];

@@ -44,7 +44,7 @@ static void read_and_check(tn_tile *t, uint64_t now)
         } else {
             memcpy(t->measured, reading, sizeof t->measured);
         }
-    } else if (tn_readings_valid(reading)) {
+    } else if (!(t->motor.fault & TN_FAULT_ENCODER) && tn_readings_valid(reading)) {
         memcpy(t->measured, reading, sizeof t->measured);
     }
 }

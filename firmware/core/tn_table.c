@@ -35,6 +35,7 @@ static const tn_table_row table[] = {
     {TN_TYPE_GET_CONFIG, handle_get_config},
     {TN_TYPE_SET_CONFIG, handle_set_config},
     {TN_TYPE_LINK_DISABLE, handle_link_disable},
+    {TN_TYPE_INJECT_MOTOR_FAULT, handle_inject_motor_fault},
 };
 
 tn_handler tn_handler_of(uint8_t type)

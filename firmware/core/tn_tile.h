@@ -49,6 +49,10 @@ typedef struct {
     uint64_t (*micros)(void *ctx);
     /* The status LED on or off (Identify blinks it at 2 Hz); NULL when the board has none. */
     void (*indicator)(void *ctx, bool on);
+    /* TEST ONLY (Capability.FAULT_INJECTION): make leg `joint` (0..2) show fault `kind`
+     * (TN_MOTOR_FAULT_*, 0 clears it) in what the core reads, or hold its setpoint; never
+     * move a leg. NULL on release boards (InjectMotorFault → Nack NOT_CAPABLE). */
+    void (*inject_motor_fault)(void *ctx, uint8_t joint, uint8_t kind);
 } tn_hal;
 
 /* ---- construction-time settings (tilenet.agent.AgentConfig) ---- */
@@ -151,6 +155,7 @@ typedef struct {
     /* duplicate filters: broadcasts (flood) and unicast commands (replies replayed) */
     tn_flood_filter flood;
     tn_reply_cache replies;
+    tn_query_filter queries;
     tn_neighbour_entry neighbours[4];
     /* motion */
     float variables[TN_CFG_COUNT + 1u]; /* TN_CFG_* → value in force */

@@ -157,6 +157,16 @@ static void hal_indicator(void *ctx, bool on)
     if (on) s->indicator_blinks += 1u;
 }
 
+/* InjectMotorFault: what the leg's encoder reports, or a jammed leg (SIM_FAULT_*). */
+static void hal_inject_motor_fault(void *ctx, uint8_t joint, uint8_t kind)
+{
+    sim_tile *s = ctx;
+    if (joint < 3u) {
+        motor_advance(s, s->array->now); /* a stall jams the leg where it is now */
+        s->fault[joint] = kind;
+    }
+}
+
 static uint64_t hal_micros(void *ctx)
 {
     return ((sim_tile *)ctx)->array->now;
@@ -198,7 +208,9 @@ bool sim_array_create(sim_array *a, int rows, int cols, float baud, uint64_t now
             s->hal.store_save = hal_store_save;
             s->hal.micros = hal_micros;
             s->hal.indicator = hal_indicator;
+            s->hal.inject_motor_fault = hal_inject_motor_fault;
             tn_tile_config_default(&cfg);
+            cfg.capabilities |= TN_CAP_FAULT_INJECTION; /* hal_inject_motor_fault */
             cfg.connected = (r == 0 && c == 0) ? (uint8_t)(1u << TN_PORT_USB) : 0u;
             for (p = 0; p < 4u; ++p) {
                 if (peer(a, s, p, &pp) != NULL) cfg.connected = (uint8_t)(cfg.connected | (1u << p));

@@ -78,7 +78,7 @@ int main(void);
 int main(void)
 {
     static const tn_hal hal = {NULL, board_write, board_read, board_motor, board_encoders,
-                               board_load, board_save, board_micros, NULL};
+                               board_load, board_save, board_micros, NULL, NULL};
     tn_tile_config cfg;
     tn_array_geometry geom;
     tn_tile_config_default(&cfg);

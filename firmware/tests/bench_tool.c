@@ -84,7 +84,7 @@ static double seconds_now(void)
 int main(int argc, char **argv)
 {
     static const tn_hal hal = {NULL, hal_write, hal_read, hal_motor, hal_encoders,
-                               hal_load, hal_save, hal_micros, NULL};
+                               hal_load, hal_save, hal_micros, NULL, NULL};
     static char line[1024];
     static tn_tile tile;
     size_t cap = 1u << 16, count = 0, total = 0, i;

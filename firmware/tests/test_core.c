@@ -207,6 +207,7 @@ static void test_motor_watch_rules(void)
 {
     tn_motor_watch w;
     float cmd[3] = {0.5f, 0.5f, 0.5f}, rd[3] = {0.5f, 0.5f, 0.5f};
+    const float held[3] = {0.5f, 0.5f + 40.0f * 0.004f, 0.5f}; /* the last valid reading */
     uint64_t t = 1000000u;
     tn_motor_watch_init(&w);
     CHECK(tn_motor_watch_check(&w, cmd, rd, t, true) == 0u);
@@ -217,13 +218,17 @@ static void test_motor_watch_rules(void)
     CHECK(w.fault == TN_FAULT_ENCODER && w.joint == 1u && w.trips == 1u);
     CHECK(tn_motor_watch_check(&w, cmd, rd, t + 12000u, true) == 0u); /* latched: no re-check */
     rd[2] = NAN;
-    CHECK(!tn_motor_watch_resume(&w, rd, t + 16000u) && w.fault == TN_FAULT_ENCODER);
-    rd[1] = rd[2] = 0.5f;
-    CHECK(tn_motor_watch_resume(&w, rd, t + 20000u) && w.fault == 0u && w.joint == TN_NO_JOINT);
+    CHECK(!tn_motor_watch_resume(&w, rd, held, t + 16000u) && w.fault == TN_FAULT_ENCODER);
+    rd[1] = 0.5f + 1.5708f; /* valid but a quarter turn off what was held: still a fault */
+    rd[2] = 0.5f;
+    CHECK(!tn_motor_watch_resume(&w, rd, held, t + 18000u) && w.fault == TN_FAULT_ENCODER);
+    rd[1] = 0.5f + 40.0f * 0.004f;
+    CHECK(tn_motor_watch_resume(&w, rd, held, t + 20000u) && w.fault == 0u && w.joint == TN_NO_JOINT);
+    cmd[1] = rd[1]; /* leg 1 now rests where it read */
     rd[0] = NAN;
     CHECK(tn_motor_watch_check(&w, cmd, rd, t + 24000u, true) == TN_FAULT_ENCODER);
     rd[0] = 0.5f;
-    CHECK(tn_motor_watch_resume(&w, rd, t + 28000u));
+    CHECK(tn_motor_watch_resume(&w, rd, held, t + 28000u));
     /* stall: leg 0 commanded 0.2 rad away and not moving */
     cmd[0] = 0.7f;
     t += 40000u;
@@ -234,7 +239,8 @@ static void test_motor_watch_rules(void)
         }
         CHECK(tn_motor_watch_check(&w, cmd, rd, t + 50u * 4000u, true) == TN_FAULT_MOTOR);
         CHECK(w.joint == 0u);
-        CHECK(tn_motor_watch_resume(&w, rd, t + 51u * 4000u) && w.fault == 0u);
+        rd[0] = 0.52f; /* MOTOR clears whatever the reading (the jump check rebases) */
+        CHECK(tn_motor_watch_resume(&w, rd, held, t + 51u * 4000u) && w.fault == 0u);
         t += 52u * 4000u;
         for (k = 0; k <= 60u; ++k) { /* unpowered: never a stall */
             CHECK(tn_motor_watch_check(&w, cmd, rd, t + k * 4000u, false) == 0u);
@@ -242,6 +248,8 @@ static void test_motor_watch_rules(void)
     }
     /* a transient excursion shorter than 0.2 s does not trip */
     tn_motor_watch_init(&w);
+    rd[0] = rd[1] = rd[2] = 0.5f;
+    cmd[1] = cmd[2] = 0.5f;
     cmd[0] = 0.5f;
     CHECK(tn_motor_watch_check(&w, cmd, rd, t, true) == 0u);
     cmd[0] = 0.7f;
@@ -251,6 +259,24 @@ static void test_motor_watch_rules(void)
     CHECK(tn_motor_watch_check(&w, cmd, rd, t + 154000u, true) == 0u);
     cmd[0] = 0.7f;
     CHECK(tn_motor_watch_check(&w, cmd, rd, t + 300000u, true) == 0u);
+}
+
+/* The query filter: a repeat of the same query within the window is seen; another body
+ * under the same (src, seq), or the window passed, is new; the oldest is forgotten first. */
+static void test_query_filter_marks_repeats(void)
+{
+    static tn_query_filter f;
+    uint16_t k;
+    memset(&f, 0, sizeof f);
+    CHECK(!tn_query_seen(&f, 0xFFFD, 7, 0x20, 0xAB, 1000u));
+    CHECK(tn_query_seen(&f, 0xFFFD, 7, 0x20, 0xAB, 1400u));
+    CHECK(!tn_query_seen(&f, 0xFFFD, 7, 0x20, 0xAC, 1500u)); /* another body */
+    CHECK(!tn_query_seen(&f, 0xFFFD, 7, 0x20, 0xAB, 1000u + TN_DEDUP_WINDOW_MS + 1u));
+    for (k = 0; k < TN_QUERY_ENTRIES; ++k) {
+        CHECK(!tn_query_seen(&f, 0xFFFD, (uint16_t)(100u + k), 0x05, 0, 5000u));
+    }
+    CHECK(tn_query_seen(&f, 0xFFFD, 100u + TN_QUERY_ENTRIES - 1u, 0x05, 0, 5001u));
+    CHECK(!tn_query_seen(&f, 0xFFFD, 7, 0x20, 0xAC, 5002u)); /* long gone */
 }
 
 int main(void)
@@ -264,6 +290,7 @@ int main(void)
     test_flood_filter_window_and_capacity();
     test_reply_cache_replays_only_the_same_request();
     test_motor_watch_rules();
+    test_query_filter_marks_repeats();
     printf("%u passed, %u failed\n", passed, failed);
     return failed == 0 ? 0 : 1;
 }

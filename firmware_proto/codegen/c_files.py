@@ -17,7 +17,15 @@ from collections.abc import Iterable
 from firmware_proto import addresses, budget, constants, dedup, header, timing
 from firmware_proto.codec import CRC_CHECK_VALUE, MAX_ENCODED_BYTES, MIN_DECODED_BYTES
 from firmware_proto.codegen.c_fields import CField, c_field, c_float, c_random, snake
-from firmware_proto.enums import CONFIG_SPECS, Capability, ConfigKey, Fault, NackCode, TileMode
+from firmware_proto.enums import (
+    CONFIG_SPECS,
+    Capability,
+    ConfigKey,
+    Fault,
+    MotorFaultKind,
+    NackCode,
+    TileMode,
+)
 from firmware_proto.errors import ERROR_KINDS
 from firmware_proto.examples import examples
 from firmware_proto.messages import (
@@ -133,6 +141,7 @@ def _constants() -> list[str]:
         *_enum_defines("TN_CAP_", Capability, True),
         *_enum_defines("TN_MODE_", TileMode, False),
         *_enum_defines("TN_FAULT_", Fault, True),
+        *_enum_defines("TN_MOTOR_FAULT_", MotorFaultKind, False),
         *_enum_defines("TN_CFG_", ConfigKey, False),
         f"#define TN_CFG_COUNT {len(ConfigKey)}u",
         "",

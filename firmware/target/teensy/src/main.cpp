@@ -116,7 +116,8 @@ void board_indicator(void *, bool on)
 
 const tn_hal hal = {nullptr,          board_write,        board_read,
                     board_motor_command, board_encoder_read, board_store_load,
-                    board_store_save, board_micros,      board_indicator};
+                    board_store_save, board_micros,      board_indicator,
+                    nullptr /* no fault injection in this firmware */};
 
 void setup_motor(int i)
 {
