@@ -16,6 +16,7 @@ from firmware_proto.conformance.cases import (  # noqa: F401  (registration by i
     faults,
     framing,
     identity,
+    look_ahead,
     motion,
     reliability,
     routing,
