@@ -50,20 +50,29 @@ def _conformance(path: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+#: Cases a healthy endpoint skips by its shape, beyond the multi-tile cases on a 1×1:
+#: the look-ahead case needs two columns east of the root and a row below it.
+_SHAPE_SKIPS = {"2x2": {"forwarding.look_ahead"}, "4x4": set[str]()}
+
+
 def _passes_twice(grid: str) -> None:
     """Two suite runs against one running array program (a bench is not power-cycled).
 
-    Every case passes, except that a 1×1 endpoint skips exactly the multi-tile cases.
+    Every case passes but those the shape rules out: on a 1×1 exactly the multi-tile
+    cases, on 2×2 the look-ahead case, on 4×4 none.
     """
     rows, cols = (int(x) for x in grid.split("x"))
-    skipped = sum(c.multi_tile for c in all_cases()) if rows * cols == 1 else 0
+    multi = {c.id for c in all_cases() if c.multi_tile}
+    skips = multi if rows * cols == 1 else _SHAPE_SKIPS[grid]
     with host_array(grid) as (proc, path):
         for attempt in (1, 2):
             run = _conformance(path)
             assert run.returncode == 0, (attempt, run.stdout + run.stderr)
             last = run.stdout.strip().splitlines()[-1]
-            want = f"0 failed, 0 errors, {skipped} skipped on a {rows}×{cols} endpoint"
+            want = f"0 failed, 0 errors, {len(skips)} skipped on a {rows}×{cols} endpoint"
             assert want in last, (attempt, last)
+            skipped = {line.split()[2] for line in run.stdout.splitlines() if line[:4] == "SKIP"}
+            assert skipped == skips, attempt
             assert "FAIL" not in run.stdout, attempt
             assert proc.poll() is None, attempt  # the same process serves the second run
     _, err = proc.communicate(timeout=30)
