@@ -35,6 +35,8 @@ from tilenet.host import ArrayClient
 
 __all__ = ["register", "report_json", "report_markdown"]
 
+#: Default ``--timeout`` of the whole walk, s (it moves every tile, check by check).
+CHECK_TIMEOUT_S = 600.0
 #: Loop seconds the Hold sent on an interruption may take.
 HOLD_ON_INTERRUPT_S = 2.0
 
@@ -78,6 +80,10 @@ def register(subparsers: Any) -> None:
         ),
     )
     add_port_options(p)
+    for action in p._actions:  # the walk moves every tile: more time than one command
+        if action.dest == "timeout":
+            action.default = CHECK_TIMEOUT_S
+            action.help = f"give up after S seconds (default {CHECK_TIMEOUT_S:g})"
     add_tile_option(p, "--tile", default=None, help="the tile checked first (default the USB tile)")
     p.add_argument(
         "--only-tile", action="store_true", help="check the links and that one tile only"
