@@ -11,7 +11,7 @@ import math
 
 from firmware_proto import messages as m
 from firmware_proto.addresses import BROADCAST, HOST, LOCAL, Port, tile_address
-from firmware_proto.enums import ConfigKey, NackCode, TileMode
+from firmware_proto.enums import ConfigKey, MotorFaultKind, NackCode, TileMode
 from firmware_proto.header import Flags
 
 __all__ = ["examples"]
@@ -21,15 +21,22 @@ _T00 = tile_address(0, 0)
 _REQ = Flags.ACK_REQUESTED
 _RSP = Flags.RESPONSE
 _BIG = 0xFFFFFFF0
+#: Enumeration epoch of the Enumerate and Assign examples.
+_EPOCH = 0x5EED0001
 
 
 #: Joint angles of the examples, legs 1..3, rad.
 _THETA = (0.6982, 0.5, 1.2)
 #: One message per type id, in type-id order (messages are frozen: shared safely).
 _EXAMPLES: tuple[m.Message, ...] = (
-    m.Message(m.Enumerate(0, 0, 0, 4, 4), seq=1, src=HOST, dst=LOCAL, flags=_REQ),
+    m.Message(m.Enumerate(0, 0, 0, 4, 4, _EPOCH), seq=1, src=HOST, dst=LOCAL, flags=_REQ),
     m.Message(
-        m.Assign(Port.E, 1, _T00, 4, 4, 1), seq=2, src=_T00, dst=LOCAL, flags=_REQ, hop_limit=1
+        m.Assign(Port.E, 1, _T00, 4, 4, 1, _EPOCH),
+        seq=2,
+        src=_T00,
+        dst=LOCAL,
+        flags=_REQ,
+        hop_limit=1,
     ),
     m.Message(m.GetNeighbours(), seq=3, src=HOST, dst=_T12, flags=_REQ),
     m.Message(
@@ -117,6 +124,7 @@ _EXAMPLES: tuple[m.Message, ...] = (
     m.Message(m.Ack(0x12, 3), seq=7, src=_T12, dst=HOST, flags=_RSP),
     m.Message(m.Nack(0x10, NackCode.UNREACHABLE_POSE, 3, 0), seq=6, src=_T12, dst=HOST, flags=_RSP),
     m.Message(m.LinkDisable(int(Port.E), True), seq=23, src=HOST, dst=_T12, flags=_REQ),
+    m.Message(m.InjectMotorFault(2, MotorFaultKind.STALL), seq=24, src=HOST, dst=_T12, flags=_REQ),
 )
 
 
