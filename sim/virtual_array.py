@@ -117,6 +117,14 @@ class VirtualArrayConfig:
     restarted with :meth:`VirtualArray.restart`, which joins the array's phase
     under the shared ticker and keeps its own boot phase without it. Hardware
     tiles run on independent phases; turn it off to model a restart's phase.
+    ``quiescent``: under the shared ticker, a tile with nothing to do does not
+    tick (:func:`tilenet.agent.setpoint_loop.quiet_until`: at rest, encoders
+    unchanged; asleep until its next deadline, a received chunk, or its
+    encoders reading differently — checked for the whole bank once per period,
+    :meth:`VirtualArray.encoder_watch`). Default on: the run is the same, bit
+    for bit, as with every tile ticking (``counters.ticks`` counts the ticks
+    executed, and ``record_setpoints`` logs only those). Ignored without the
+    shared ticker.
     """
 
     array: ArrayGeometry = field(default_factory=ArrayGeometry)
@@ -136,6 +144,7 @@ class VirtualArrayConfig:
     motor_params: MotorParams | None = None
     record_setpoints: bool = False
     shared_ticker: bool = True
+    quiescent: bool = True
 
 
 class VirtualArray:
@@ -199,7 +208,19 @@ class VirtualArray:
         #: The host's end of the USB cable to the root tile.
         self.host: SimLink = host_end
         #: The shared setpoint ticker (``config.shared_ticker``), else None.
-        self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
+        self.ticker = (
+            SharedTicker(
+                1.0 / cfg.agent.setpoint_rate_hz,
+                quiescent=cfg.quiescent,
+                watch=self.encoder_watch if cfg.quiescent else None,
+            )
+            if cfg.shared_ticker
+            else None
+        )
+        #: Ticker key (``id(agent)``) of each present tile, bank slice order.
+        self._keys: list[int] = [0] * len(self.coords)
+        #: The bank's encoder readings at the previous period (the watch compares).
+        self._watched: FloatArray | None = None
         self.agents: dict[TileIndex, TileAgent] = {}
         for rc in self.coords:
             self.agents[rc] = self._make_agent(rc, self._links[rc])
@@ -224,7 +245,7 @@ class VirtualArray:
         driver: Any = self.drivers[rc]
         if cfg.record_setpoints:
             driver = RecordingDriver(self.drivers[rc], self.setpoint_log[rc])
-        return TileAgent(
+        agent = TileAgent(
             links,
             driver,
             array=self.geometry,
@@ -235,6 +256,23 @@ class VirtualArray:
             name=tile_node(r, c),
             ticker=self.ticker,
         )
+        self._keys[self.index[rc]] = id(agent)
+        return agent
+
+    def encoder_watch(self, now: float) -> list[int]:
+        """Ticker keys of the tiles whose encoders read differently at ``now`` (s)
+        than at the previous call: the quiescent ticker wakes them (one vectorised
+        comparison of the whole bank per period, instead of a tick per tile)."""
+        joints = self.motors.measured_joints(now)
+        before, self._watched = self._watched, joints
+        ticker = self.ticker
+        if ticker is None or not ticker.sleeping:
+            return []
+        if before is None or before is joints or before.shape != joints.shape:
+            return []
+        changed = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
+        keys = self._keys
+        return [keys[i] for i in changed.tolist()]
 
     # ------------------------------------------------------------------ lifecycle
 

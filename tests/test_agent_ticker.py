@@ -19,7 +19,8 @@ from tilenet.agent.ticker import DeadlineTimer, SharedTicker
 @pytest.mark.parametrize("shared", [True, False], ids=["shared", "own"])
 async def test_replacing_agent_tick_after_start_takes_effect(shared: bool) -> None:
     """A wrapper put on ``agent._tick`` once the array runs is what the clock calls."""
-    config = VirtualArrayConfig(shared_ticker=shared)
+    # Every period ticks (quiescence off): the tiles here are at rest.
+    config = VirtualArrayConfig(shared_ticker=shared, quiescent=False)
     async with VirtualArray(1, 2, config) as va:
         await asyncio.sleep(0.1)
         agent = va.agent(0, 1)
@@ -65,7 +66,9 @@ def test_clocks_call_plain_functions_and_survive_a_raising_tick() -> None:
 
 def _scenario(shared: bool) -> tuple[np.ndarray, list[tuple[float, float, float, float]]]:
     async def main() -> tuple[np.ndarray, list[tuple[float, float, float, float]]]:
-        va = VirtualArray(2, 2, VirtualArrayConfig(shared_ticker=shared, record_setpoints=True))
+        # Quiescence off: the setpoint logs compared hold every tick of both clocks.
+        cfg = VirtualArrayConfig(shared_ticker=shared, record_setpoints=True, quiescent=False)
+        va = VirtualArray(2, 2, cfg)
         async with va, Host(va.host) as host:
             await enumerate_array(host, 2, 2)
             await host.request(m.SetPose(0.5, 0.15, 80.0), fp.tile_address(1, 1))

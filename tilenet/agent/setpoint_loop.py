@@ -14,16 +14,38 @@ a simulator's shared :class:`~tilenet.agent.ticker.SharedTicker`). In order:
 5. a due frame of the state stream is sent.
 
 Nothing awaits; time is the loop time passed in (s).
+
+Quiescence (:func:`quiet_until`)
+--------------------------------
+A tile with nothing to do need not tick. After a tick at ``now`` the tile is
+*quiescent* when
+
+a. the setpoint generator is at rest: this tick's setpoint was not moving
+   (the trajectory has finished) and no vibration is set, so every later tick
+   commands the same θ with zero feed-forward; and
+b. the encoders read the same angles as at the previous tick (bit for bit), so
+   commanding that θ again changes nothing in the motor controller.
+
+It then sleeps until the earliest deadline a tick would act on — the next
+housekeeping (``next_housekeeping``), the heartbeat watchdog's deadline (armed
+and not latched), a committed move's start time (``pending.start``), the next frame
+of the state stream (``stream.next_due``) — and is ticked again at the first
+period boundary at or after it, on its own phase. It wakes earlier, from the
+next period boundary on, when a byte arrives on any port, when a link breaks,
+or when its encoders read differently (the clock's watch). Every tick it skips
+would have commanded the same θ, read the same angles and found nothing due:
+the run is the same, bit for bit, except ``counters.ticks`` (ticks executed).
 """
 
 from __future__ import annotations
 
+import numpy as np
 import structlog
 
 from tilenet.agent.context import AgentContext
 from tilenet.agent.reports import send_state
 
-__all__ = ["housekeeping", "tick", "watchdog_trip"]
+__all__ = ["housekeeping", "quiet_until", "tick", "watchdog_trip"]
 
 _log = structlog.get_logger("tilenet.agent")
 
@@ -53,6 +75,33 @@ def tick(ctx: AgentContext, now: float) -> None:
     due = stream.next_due
     if due is not None and now >= due and stream.due(now):
         send_state(ctx, st.stream_dst, now)
+
+
+def quiet_until(ctx: AgentContext, measured_before: np.ndarray) -> float | None:
+    """After a tick: the loop time (s) until which the tile may sleep, or None.
+
+    ``measured_before`` is ``st.measured`` as it was before that tick (the
+    previous tick's encoder reading). See the module docstring for the rule.
+    """
+    st = ctx.st
+    gen, sp = st.generator, st.setpoint
+    if gen is None or sp is None or sp.moving or gen.vibration is not None:
+        return None
+    m, p = st.measured, measured_before
+    if m is not p and not (m[0] == p[0] and m[1] == p[1] and m[2] == p[2]):
+        return None
+    until = st.next_housekeeping
+    wd = st.watchdog
+    deadline = wd.deadline
+    if deadline is not None and not wd.latched and deadline < until:
+        until = deadline
+    pending = st.pending
+    if pending is not None and pending.start < until:
+        until = pending.start
+    due = st.stream.next_due
+    if due is not None and due < until:
+        until = due
+    return until
 
 
 def housekeeping(ctx: AgentContext, now: float) -> None:

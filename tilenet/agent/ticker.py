@@ -22,7 +22,9 @@ hardware-like own timers and under the shared ticker alike.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+import bisect
+import heapq
+from collections.abc import Callable, Iterable
 
 import structlog
 
@@ -74,27 +76,125 @@ class LateBound:
 
 
 class SharedTicker:
-    """Calls attached tick functions every ``period`` s of loop time."""
+    """Calls attached tick functions every ``period`` s of loop time.
 
-    def __init__(self, period: float) -> None:
+    **Quiescence** (``quiescent=True``, module docstring of
+    :mod:`tilenet.agent.setpoint_loop` for the rule): an attached tile that
+    has nothing to do asks to :meth:`sleep` until a loop time; it is then not
+    called until the first period whose time is at or after it, or until
+    :meth:`wake` (a frame arrived), or until ``watch(now)`` — called at the
+    start of every period, before any tick — names it (its encoders read
+    differently than at its previous call: the simulator's vectorised check,
+    so it is called every period). Awake tiles are called in
+    attachment order whatever sleeps, so a run is the same, frame for frame,
+    as one where every tile ticks every period.
+    """
+
+    def __init__(
+        self,
+        period: float,
+        *,
+        quiescent: bool = False,
+        watch: Callable[[float], Iterable[int]] | None = None,
+    ) -> None:
         if not period > 0:
             raise ValueError(f"ticker period must be > 0 s, got {period}")
         self.period = period
+        #: Whether attached ticks may :meth:`sleep` (else sleep requests are ignored).
+        self.quiescent = quiescent
+        #: ``watch(now)`` → keys of sleeping ticks to wake this period (or None).
+        self.watch = watch
         self._ticks: dict[int, LateBound] = {}
+        self._rank: dict[int, int] = {}
+        self._next_rank = 0
+        #: Ranks of the awake ticks, ascending (attachment order), and rank → key.
+        self._awake: list[int] = []
+        self._key_of: dict[int, int] = {}
+        #: Sleeping keys → generation of their wake-up entry in ``_wakeups``.
+        self._asleep: dict[int, int] = {}
+        self._wakeups: list[tuple[float, int, int, int]] = []  # (time, rank, key, generation)
+        self._generation = 0
+        self._going_to_sleep: dict[int, float] = {}
         #: Times a tick ran more than one period late and the schedule was re-anchored.
         self.overruns = 0
         #: Ticks whose function raised (logged; the other agents still tick).
         self.errors = 0
+        #: Tick calls made, and tick calls skipped because the tile slept.
+        self.calls = 0
 
     def attach(self, key: int, tick: TickFn | LateBound) -> None:
-        """Tick ``tick`` (late-bound: see :meth:`LateBound.of`)."""
+        """Tick ``tick`` (late-bound: see :meth:`LateBound.of`), awake."""
+        self.detach(key)
+        rank = self._next_rank
+        self._next_rank += 1
         self._ticks[key] = LateBound.of(tick)
+        self._rank[key] = rank
+        self._key_of[rank] = key
+        self._awake.append(rank)  # the highest rank so far: stays sorted
 
     def detach(self, key: int) -> None:
-        self._ticks.pop(key, None)
+        if self._ticks.pop(key, None) is None:
+            return
+        rank = self._rank.pop(key)
+        del self._key_of[rank]
+        self._asleep.pop(key, None)
+        self._going_to_sleep.pop(key, None)
+        i = bisect.bisect_left(self._awake, rank)
+        if i < len(self._awake) and self._awake[i] == rank:
+            del self._awake[i]
 
     def __len__(self) -> int:
         return len(self._ticks)
+
+    @property
+    def sleeping(self) -> int:
+        """How many attached ticks are asleep now."""
+        return len(self._asleep)
+
+    def is_asleep(self, key: int) -> bool:
+        return key in self._asleep
+
+    def sleep(self, key: int, until: float) -> None:
+        """Do not call ``key``'s tick before loop time ``until`` (s) unless woken.
+
+        Called from inside that tick; takes effect when this period's ticks are
+        done. Ignored unless the ticker is ``quiescent`` and ``key`` attached.
+        """
+        if self.quiescent and key in self._ticks:
+            self._going_to_sleep[key] = until
+
+    def wake(self, key: int) -> None:
+        """Call ``key``'s tick again from the next period on (no-op if awake)."""
+        if self._asleep.pop(key, None) is not None:
+            bisect.insort(self._awake, self._rank[key])
+        else:
+            self._going_to_sleep.pop(key, None)
+
+    def _wake_due(self, now: float) -> None:
+        """Wake what is due at ``now``: timed wake-ups, then what ``watch`` names."""
+        heap, asleep = self._wakeups, self._asleep
+        while heap and heap[0][0] <= now:
+            _, _, key, generation = heapq.heappop(heap)
+            if asleep.get(key) == generation:
+                self.wake(key)
+        watch = self.watch
+        if watch is not None:
+            # Called every period (the watch compares with its previous call).
+            for key in watch(now):
+                if key in asleep:
+                    self.wake(key)
+
+    def _fall_asleep(self) -> None:
+        """Apply this period's sleep requests (after every tick of the period ran)."""
+        going = self._going_to_sleep
+        asleep, rank = self._asleep, self._rank
+        for key, until in going.items():
+            self._generation += 1
+            asleep[key] = self._generation
+            heapq.heappush(self._wakeups, (until, rank[key], key, self._generation))
+        gone = {rank[key] for key in going}
+        self._awake = [r for r in self._awake if r not in gone]
+        going.clear()
 
     async def run(self) -> None:
         """Tick until cancelled."""
@@ -111,7 +211,16 @@ class SharedTicker:
                 self.overruns += 1
                 t0, k = loop.time(), 0
             now = loop.time()
-            for tick in list(self._ticks.values()):
+            if self._asleep or self.watch is not None:
+                self._wake_due(now)
+            ticks, key_of = self._ticks, self._key_of
+            awake = self._awake[:]  # a wake() during the period counts from the next one
+            self.calls += len(awake)
+            for rank in awake:
+                key = key_of.get(rank)
+                if key is None:
+                    continue  # detached by an earlier tick of this period
+                tick = ticks[key]
                 # LateBound.__call__ inlined: one frame less per agent per tick.
                 obj = tick.obj
                 try:
@@ -122,6 +231,8 @@ class SharedTicker:
                 except Exception as exc:  # one tile's bug must not stop the others
                     self.errors += 1
                     _log.error("tick_failed", error=repr(exc))
+            if self._going_to_sleep:
+                self._fall_asleep()
 
 
 class DeadlineTimer:

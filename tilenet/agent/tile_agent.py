@@ -20,7 +20,11 @@ and bundles them as an :class:`~tilenet.agent.context.AgentContext`. Then
   ``1/setpoint_rate`` s on absolute deadlines — by the agent's own
   :class:`~tilenet.agent.ticker.DeadlineTimer` (a ``call_at`` chain cancelled when
   :meth:`run` ends) or, in a simulator, a shared
-  :class:`~tilenet.agent.ticker.SharedTicker`.
+  :class:`~tilenet.agent.ticker.SharedTicker`. Under a ``quiescent`` shared
+  ticker a tile with nothing to do sleeps
+  (:func:`tilenet.agent.setpoint_loop.quiet_until`) and wakes on a received
+  chunk, a broken link, its next deadline or the ticker's encoder watch; its
+  own timer never sleeps.
 
 Time is only ever the running loop's clock (``loop.time()``, seconds), so the
 agent is deterministic under a virtual-time loop (looptime).
@@ -51,7 +55,7 @@ from tilenet.agent.motion import Motion
 from tilenet.agent.persistence import MemoryStore, StoreError, TileStore
 from tilenet.agent.ports import CARDINAL, PortState
 from tilenet.agent.receive import on_error, on_message
-from tilenet.agent.setpoint_loop import tick
+from tilenet.agent.setpoint_loop import quiet_until, tick
 from tilenet.agent.state import AgentCounters, AgentState
 from tilenet.agent.table import HANDLERS
 from tilenet.agent.ticker import DeadlineTimer, LateBound, SharedTicker, TickFn
@@ -119,7 +123,9 @@ class TileAgent:
         #: One setpoint period, ``tick(now)``: the core's tick bound to this tile. The
         #: clocks look it up here at every tick (a test may wrap it while running).
         self._tick: TickFn = partial(tick, self.ctx)
-        self._clock_tick = LateBound(self, "_tick")
+        self._clock_tick = LateBound(self, "_scheduled_tick")
+        #: The shared ticker while attached to it (None: our own timer ticks us).
+        self._attached: SharedTicker | None = None
         self._stop = asyncio.Event()
         self._running = False
         #: Our own setpoint clock when not attached to a shared ticker.
@@ -178,6 +184,7 @@ class TileAgent:
         finally:
             if self.ticker is not None:
                 self.ticker.detach(id(self))
+            self._attached = None
             self.timer.cancel()
             self._running = False
             self._stop.clear()  # a later run() starts afresh (a restarted tile)
@@ -192,13 +199,33 @@ class TileAgent:
         ticker, period = self.ticker, self.state.period
         if ticker is not None and abs(ticker.period - period) < 1e-12:
             self.timer.cancel()
-            ticker.attach(id(self), self._clock_tick)
+            if self._attached is None:
+                ticker.attach(id(self), self._clock_tick)
+                self._attached = ticker
             return
         if ticker is not None:
             ticker.detach(id(self))
+            self._attached = None
         if self.timer.period != period or not self.timer.running:
             self.timer.period = period
             self.timer.start()
+
+    def _scheduled_tick(self, now: float) -> None:
+        """What a clock calls: the core's tick (``self._tick``, looked up now), then,
+        under a quiescent shared ticker, sleep while there is nothing to do."""
+        before = self.state.measured
+        self._tick(now)
+        ticker = self._attached
+        if ticker is not None and ticker.quiescent:
+            until = quiet_until(self.ctx, before)
+            if until is not None:
+                ticker.sleep(id(self), until)
+
+    def _wake(self) -> None:
+        """Something arrived: tick again from the next period boundary."""
+        ticker = self._attached
+        if ticker is not None:
+            ticker.wake(id(self))
 
     def _retime(self) -> None:
         """The setpoint period changed (SetConfig SETPOINT_RATE): move the clock."""
@@ -272,6 +299,7 @@ class TileAgent:
             except LinkClosed:
                 return
             except LinkBroken:
+                self._wake()
                 if not ps.broken:
                     ps.broken = True
                     ps.decoder.reset()
@@ -283,6 +311,9 @@ class TileAgent:
                 self._feed(ps, chunk, loop.time())
 
     def _feed(self, ps: PortState, chunk: bytes, now: float) -> None:
+        ticker = self._attached
+        if ticker is not None:
+            ticker.wake(id(self))
         for item in ps.decoder.feed(chunk):
             try:
                 if type(item) is Message:
