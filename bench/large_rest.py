@@ -2,7 +2,7 @@
 
 Usage: ``python bench/large_rest.py [--out out/bench] [--sizes 8,16,32,64]
 [--seconds 2.0] [--big-seconds 1.0] [--label before] [--quiescent on|off|default]
-[--chatter periodic|change|default]``
+[--chatter periodic|change|default] [--keepalive 2.0]``
 
 For each N×N array, built with the default configuration (or the switches
 given), enumerated from the host (Enumerate on USB, 0.3 + 0.01·N simulated s),
@@ -51,13 +51,14 @@ REPLAYS = 20
 
 def _config(args: argparse.Namespace) -> VirtualArrayConfig:
     """The array's configuration: the defaults, or the switches asked for (if known)."""
-    agent_fields: dict[str, Any] = {}
-    if args.chatter != "default":
-        agent_fields["chatter"] = args.chatter
-    agent = AgentConfig(**agent_fields)
-    if args.quiescent == "default":
-        return VirtualArrayConfig(agent=agent)
-    return VirtualArrayConfig(agent=agent, quiescent=args.quiescent == "on")
+    fields: dict[str, Any] = {}
+    if args.chatter == "change":
+        fields["agent"] = AgentConfig.change_driven(args.keepalive)
+    elif args.chatter == "periodic":
+        fields["change_chatter_above"] = None  # §9.4 chatter whatever the size
+    if args.quiescent != "default":
+        fields["quiescent"] = args.quiescent == "on"
+    return VirtualArrayConfig(**fields)
 
 
 async def enumerate_array(va: VirtualArray, n: int) -> None:
@@ -114,6 +115,7 @@ def rest(n: int, seconds: float, cfg: VirtualArrayConfig) -> dict[str, Any]:
         loop = asyncio.get_running_loop()
         build0 = time.perf_counter()
         va = VirtualArray(n, n, cfg)
+        out["chatter_in_force"] = va.config.agent.chatter
         out["build_wall_s"] = time.perf_counter() - build0
         mid = va.agent(n // 2, n // 2)
         chunks: list[tuple[PortState, bytes]] = []
@@ -143,6 +145,7 @@ def rest(n: int, seconds: float, cfg: VirtualArrayConfig) -> dict[str, Any]:
     run_virtual(main)
     tiles = n * n
     nominal = tiles * seconds * cfg.agent.setpoint_rate_hz
+    out["chatter"] = out.pop("chatter_in_force")
     return {
         "n": n,
         "tiles": tiles,
@@ -166,6 +169,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--label", default="run")
     parser.add_argument("--quiescent", choices=("on", "off", "default"), default="default")
     parser.add_argument("--chatter", choices=("periodic", "change", "default"), default="default")
+    parser.add_argument("--keepalive", type=float, default=2.0, help="chatter=change, s")
     args = parser.parse_args(argv)
     try:
         args.sizes = [int(s) for s in args.sizes.split(",") if s]
@@ -211,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
                 "load_average_after": os.getloadavg(),
                 "quiescent": args.quiescent,
                 "chatter": args.chatter,
+                "keepalive_s": args.keepalive if args.chatter == "change" else None,
                 "sizes": rows,
             },
             indent=2,

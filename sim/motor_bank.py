@@ -378,6 +378,18 @@ class SimMotors:
         if self.n <= _SCALAR_MAX_MOTORS:
             self._advance_scalar(n_target)
             return
+        if self.external_torque is _zero_torque and n_target > self._steps + 1:
+            # At rest a bank sits on an exact fixed point of its (deterministic,
+            # unforced) substep: one substep that changes nothing means none will.
+            q0, w0, i0 = self._q.copy(), self._w.copy(), self._integral.copy()
+            self._advance_vector(self._steps + 1)
+            if (
+                np.array_equal(q0, self._q)
+                and np.array_equal(w0, self._w)
+                and np.array_equal(i0, self._integral)
+            ):
+                self._steps = n_target
+                return
         self._advance_vector(n_target)
 
     def _advance_vector(self, n_target: int) -> None:

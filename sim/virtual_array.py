@@ -124,7 +124,11 @@ class VirtualArrayConfig:
     :meth:`VirtualArray.encoder_watch`). Default on: the run is the same, bit
     for bit, as with every tile ticking (``counters.ticks`` counts the ticks
     executed, and ``record_setpoints`` logs only those). Ignored without the
-    shared ticker.
+    shared ticker. ``change_chatter_above``: an array of more tiles than this
+    whose ``agent`` config is the default runs every agent with
+    :meth:`tilenet.agent.AgentConfig.change_driven` chatter (NeighbourPose on
+    change plus a keep-alive: docs/large_arrays.md) — at the default periodic
+    §9.4 chatter a 32×32 array in real time cannot keep up; None: never.
     """
 
     array: ArrayGeometry = field(default_factory=ArrayGeometry)
@@ -145,6 +149,7 @@ class VirtualArrayConfig:
     record_setpoints: bool = False
     shared_ticker: bool = True
     quiescent: bool = True
+    change_chatter_above: int | None = 256
 
 
 class VirtualArray:
@@ -166,6 +171,9 @@ class VirtualArray:
                 raise ValueError(f"missing tile {rc} is not a tile of {rows}×{cols}")
         self.rows = rows
         self.cols = cols
+        large = cfg.change_chatter_above is not None and rows * cols > cfg.change_chatter_above
+        if large and cfg.agent == AgentConfig():
+            cfg = dataclasses.replace(cfg, agent=AgentConfig.change_driven())
         self.config = cfg
         geom = cfg.array
         if (geom.rows, geom.cols) != (rows, cols):

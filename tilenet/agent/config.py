@@ -17,7 +17,7 @@ Units: s, Hz, bit/s, µs, mm, rad as named in each field.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -55,6 +55,14 @@ class AgentConfig(BaseModel):
     link_timeout: float = Field(
         2.0, gt=0.0, le=60.0, description="a port is down after this long without a frame (§9.4), s"
     )
+    chatter: Literal["periodic", "change"] = Field(
+        "periodic",
+        description="NeighbourPose every neighbour_period (periodic, §9.4) or only when the "
+        "pose changes plus a keep-alive (change, docs/large_arrays.md)",
+    )
+    keepalive_period: float = Field(
+        2.0, gt=0.0, le=60.0, description="chatter=change: NeighbourPose at least this often, s"
+    )
     link_baud: float = Field(1e6, ge=9600, le=12e6, description="UART baud of cardinal links")
     hop_latency_us: float = Field(
         20.0, ge=0.0, le=10_000.0, description="per-hop processing latency for Commit, µs"
@@ -79,7 +87,28 @@ class AgentConfig(BaseModel):
                 f"link_timeout must exceed neighbour_period ({self.neighbour_period} s) so a "
                 f"live link is never declared down, got {self.link_timeout} s"
             )
+        if self.chatter == "change" and (
+            self.link_timeout <= self.keepalive_period + self.neighbour_period
+        ):
+            raise ValueError(
+                f"chatter=change: link_timeout must exceed keepalive_period + neighbour_period "
+                f"({self.keepalive_period + self.neighbour_period} s) so an idle live link is "
+                f"never declared down, got {self.link_timeout} s"
+            )
         return self
+
+    @classmethod
+    def change_driven(cls, keepalive_period: float = 2.0, **fields: Any) -> AgentConfig:
+        """Change-driven chatter (docs/large_arrays.md): NeighbourPose on change plus a
+        keep-alive every ``keepalive_period`` s, LinkState refreshed every 10 s, a link
+        declared down after 2·keepalive_period + 1 s of silence."""
+        base: dict[str, Any] = {
+            "chatter": "change",
+            "keepalive_period": keepalive_period,
+            "linkstate_period": 10.0,
+            "link_timeout": 2 * keepalive_period + 1.0,
+        }
+        return cls(**{**base, **fields})
 
     @property
     def capability_flags(self) -> Capability:

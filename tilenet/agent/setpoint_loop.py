@@ -10,7 +10,8 @@ a simulator's shared :class:`~tilenet.agent.ticker.SharedTicker`). In order:
 3. the heartbeat watchdog is checked: a trip holds the measured angles and
    latches (:func:`watchdog_trip`);
 4. every ``neighbour_period``, housekeeping: link liveness, NeighbourPose on
-   every link, LinkState when due (:func:`housekeeping`);
+   every link (with ``chatter="change"`` only when the pose changed or the
+   keep-alive is due), LinkState when due (:func:`housekeeping`);
 5. a due frame of the state stream is sent.
 
 Nothing awaits; time is the loop time passed in (s).
@@ -105,11 +106,20 @@ def quiet_until(ctx: AgentContext, measured_before: np.ndarray) -> float | None:
 
 
 def housekeeping(ctx: AgentContext, now: float) -> None:
-    """Link liveness, the periodic NeighbourPose, and LinkState when due."""
+    """Link liveness, NeighbourPose (every time, or — ``chatter="change"`` — when the
+    pose changed or ``keepalive_period`` passed), and LinkState when due."""
     st = ctx.st
-    st.next_housekeeping = now + st.config.neighbour_period
+    cfg = st.config
+    st.next_housekeeping = now + cfg.neighbour_period
     ctx.net.refresh_links(now)
-    ctx.motion.announce(now)
+    if cfg.chatter == "periodic":
+        ctx.motion.announce(now)
+    elif (
+        now - st.announced_at >= cfg.keepalive_period
+        or (ctx.motion.current_pose_now(now), st.target_pose, st.address) != st.announce_key
+    ):
+        ctx.motion.announce(now)  # the pose changed, or the keep-alive is due
+        st.announced_at = now
     if now >= st.next_link_state:
         ctx.net.send_link_state(now)
 

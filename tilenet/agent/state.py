@@ -124,6 +124,8 @@ class AgentState:
     #: The last NeighbourPose frame and what it said (reused while unchanged).
     announce_frame: bytes | None = None
     announce_key: tuple[Pose, Pose, int] | None = None
+    #: Loop time housekeeping last sent NeighbourPose (chatter=change keep-alive).
+    announced_at: float = -math.inf
     # -- latches and reports
     watchdog: HeartbeatWatchdog = field(default_factory=lambda: HeartbeatWatchdog(0.5))
     stream: StreamPacer = field(default_factory=StreamPacer)

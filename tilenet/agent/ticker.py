@@ -207,9 +207,14 @@ class SharedTicker:
             delay = t0 + k * period - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
-            elif delay < -period:
-                self.overruns += 1
-                t0, k = loop.time(), 0
+            else:
+                # Behind (real time, an array too big for the machine): still let
+                # the loop run once per period — frames, signals, timeouts — or a
+                # ticker that never catches up would starve everything else.
+                await asyncio.sleep(0)
+                if delay < -period:
+                    self.overruns += 1
+                    t0, k = loop.time(), 0
             now = loop.time()
             if self._asleep or self.watch is not None:
                 self._wake_due(now)
