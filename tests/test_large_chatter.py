@@ -121,10 +121,9 @@ def test_a_cut_cable_is_noticed_within_link_timeout_plus_a_period(agent_cfg: Age
             return loop.time() - t0
 
     noticed = run_virtual(main)
-    bound = agent_cfg.link_timeout + agent_cfg.neighbour_period
-    if agent_cfg.chatter == "change":
-        bound += agent_cfg.keepalive_period  # the last keep-alive may be that old
-    assert noticed <= bound + 0.05
+    # Heard last at or before the cut; declared down at the first housekeeping past
+    # link_timeout after that.
+    assert noticed <= agent_cfg.link_timeout + agent_cfg.neighbour_period + 0.05
 
 
 def test_large_arrays_default_to_change_driven_chatter() -> None:
