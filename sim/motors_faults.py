@@ -22,6 +22,7 @@ holding torque, not the current limit).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,9 +62,12 @@ def _check_joint(joint: int) -> int:
 class InjectedFaults:
     """The faults injected into one tile's three legs (none at first)."""
 
-    __slots__ = ("encoder", "jam_raw", "stalled")
+    __slots__ = ("encoder", "jam_raw", "on_change", "stalled")
 
     def __init__(self) -> None:
+        #: Called after every inject/clear (the virtual array wakes a quiescent tile:
+        #: on hardware the FOC loop reads the encoders whether or not the tile ticks).
+        self.on_change: Callable[[], None] | None = None
         #: Leg → encoder fault kind (ENCODER_INVALID or ENCODER_JUMP).
         self.encoder: dict[int, MotorFaultKind] = {}
         #: Legs jammed; and the raw shaft angle (rad) each is held at, once known.
@@ -83,6 +87,8 @@ class InjectedFaults:
             self.stalled.add(j)
         else:
             self.encoder[j] = MotorFaultKind(kind)
+        if self.on_change is not None:
+            self.on_change()
 
     def clear(self, joint: int | None = None) -> None:
         """Clear the faults of leg ``joint`` (every leg when None)."""
@@ -91,6 +97,8 @@ class InjectedFaults:
             self.encoder.pop(j, None)
             self.stalled.discard(j)
             self.jam_raw.pop(j, None)
+        if self.on_change is not None:
+            self.on_change()
 
     def falsify(self, angles: FloatArray, *, raw: bool) -> FloatArray:
         """The readings (3,) rad as the faulty encoders report them (a new array);

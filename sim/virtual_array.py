@@ -235,6 +235,8 @@ class VirtualArray:
         self._keys: list[int] = [0] * len(self.coords)
         #: The bank's encoder readings at the previous period (the watch compares).
         self._watched: FloatArray | None = None
+        #: Ticker keys of tiles whose injected motor faults changed since the last watch.
+        self._fault_woken: set[int] = set()
         # The simulated motors can fake faults: the agents say so (InjectMotorFault).
         caps = int(cfg.agent.capabilities | Capability.FAULT_INJECTION)
         self._agent_config = cfg.agent.model_copy(update={"capabilities": caps})
@@ -284,6 +286,8 @@ class VirtualArray:
             ticker=self.ticker,
         )
         self._keys[self.index[rc]] = id(agent)
+        key = id(agent)
+        self.drivers[rc].injected.on_change = lambda: self._fault_woken.add(key)
         return agent
 
     def encoder_watch(self, now: float) -> list[int]:
@@ -292,6 +296,7 @@ class VirtualArray:
         comparison of the whole bank per period, instead of a tick per tile)."""
         joints = self.motors.measured_joints(now)
         before, self._watched = self._watched, joints
+        woken, self._fault_woken = self._fault_woken, set()
         ticker = self.ticker
         if ticker is None or not ticker.sleeping:
             return []
@@ -299,7 +304,7 @@ class VirtualArray:
             return []
         changed = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
         keys = self._keys
-        return [keys[i] for i in changed.tolist()]
+        return [keys[i] for i in changed.tolist()] + sorted(woken - {keys[i] for i in changed})
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -127,6 +127,8 @@ class TileAgent:
         self._clock_tick = LateBound(self, "_scheduled_tick")
         #: The shared ticker while attached to it (None: our own timer ticks us).
         self._attached: SharedTicker | None = None
+        #: Put to sleep by the quiescent shared ticker at the last tick.
+        self._asleep = False
         self._stop = asyncio.Event()
         self._running = False
         #: Our own setpoint clock when not attached to a shared ticker.
@@ -214,13 +216,21 @@ class TileAgent:
     def _scheduled_tick(self, now: float) -> None:
         """What a clock calls: the core's tick (``self._tick``, looked up now), then,
         under a quiescent shared ticker, sleep while there is nothing to do."""
-        before = self.state.measured
+        st = self.state
+        before = st.measured
+        if self._asleep:
+            # Asleep, the encoder watch (on a board, the FOC loop) saw the reading
+            # unchanged until the last period: the jump check spans one period, as
+            # when ticking every period (a jump during the sleep is still caught).
+            self._asleep = False
+            st.motor.last_time = max(st.motor.last_time, now - st.period)
         self._tick(now)
         ticker = self._attached
         if ticker is not None and ticker.quiescent:
             until = quiet_until(self.ctx, before)
             if until is not None:
                 ticker.sleep(id(self), until)
+                self._asleep = True
 
     def _wake(self) -> None:
         """Something arrived: tick again from the next period boundary."""
