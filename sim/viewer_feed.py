@@ -130,8 +130,9 @@ class SimViewFeed:
         measured = va.joint_angles(measured=True)
         setpoint = np.full_like(measured, np.nan)
         for rc, agent in va.agents.items():
-            if agent.setpoint is not None:
-                setpoint[rc] = agent.setpoint.theta
+            last = agent.state.setpoint
+            if last is not None:
+                setpoint[rc] = last.theta
         tap.write(
             "plates",
             now,

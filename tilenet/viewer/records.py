@@ -36,8 +36,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-__all__ = ["Record", "RecordingError", "json_safe", "read_recording"]
+from tilenet.geometry import ArrayGeometry
+
+__all__ = [
+    "Record",
+    "RecordingError",
+    "geometry_field",
+    "grid_field",
+    "json_safe",
+    "point_field",
+    "read_recording",
+    "text_or_none",
+    "tile_field",
+]
 
 _FORMAT = "tilenet-run"
 
@@ -157,3 +170,57 @@ def _mcap_header(meta: Mapping[str, str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[key] = text
     return out
+
+
+# ------------------------------------------------- fields, as the scene reads them
+
+
+def text_or_none(value: object) -> str | None:
+    """``str(value)``, None kept."""
+    return None if value is None else str(value)
+
+
+def point_field(value: object) -> tuple[float, float] | None:
+    """(x, y) from a two-number list, else None."""
+    if isinstance(value, list | tuple) and len(value) == 2:
+        x, y = value
+        if isinstance(x, int | float) and isinstance(y, int | float):
+            return (float(x), float(y))
+    return None
+
+
+def tile_field(value: object, geom: ArrayGeometry) -> tuple[int, int] | None:
+    """(row, col) from a two-number list, if on ``geom``'s grid; else None."""
+    if not (isinstance(value, list | tuple) and len(value) == 2):
+        return None
+    r, c = int(value[0]), int(value[1])
+    return (r, c) if 0 <= r < geom.rows and 0 <= c < geom.cols else None
+
+
+def grid_field(value: object, geom: ArrayGeometry) -> npt.NDArray[np.float64] | None:
+    """A (rows, cols, 3) float grid from nested lists (None entries → NaN), or None."""
+    if not isinstance(value, list):
+        return None
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.shape == (geom.rows, geom.cols, 3) else None
+
+
+def geometry_field(fields: Mapping[str, Any]) -> ArrayGeometry | None:
+    """The geometry a header or scene record gives: ``geometry`` (a full
+    ArrayGeometry mapping) or ``rows``/``cols``; None if neither (or invalid)."""
+    data = fields.get("geometry")
+    if isinstance(data, dict):
+        try:
+            return ArrayGeometry.model_validate(data)
+        except ValueError:
+            pass
+    rows, cols = fields.get("rows"), fields.get("cols")
+    if isinstance(rows, int) and isinstance(cols, int) and rows >= 1 and cols >= 1:
+        try:
+            return ArrayGeometry(rows=rows, cols=cols)
+        except ValueError:
+            return None
+    return None

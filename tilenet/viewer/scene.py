@@ -46,6 +46,11 @@ from tilenet.regions import RegionPartition
 from tilenet.viewer import entities as ent
 from tilenet.viewer.entities import Lines, Mesh, Points, Scalars, Text, ViewBackend
 from tilenet.viewer.records import Record
+from tilenet.viewer.records import geometry_field as _geometry_from
+from tilenet.viewer.records import grid_field as _grid
+from tilenet.viewer.records import point_field as _point
+from tilenet.viewer.records import text_or_none as _text_or_none
+from tilenet.viewer.records import tile_field as _tile
 from tilenet.viewer.shapes import (
     NEXT_COLOUR,
     PHASE_COLOURS,
@@ -160,6 +165,10 @@ class Scene:
                 self.t0 = record.t
             self.now = record.t - self.t0
             self.backend.set_time(self.now)
+        elif self.t0 is None:
+            # What comes before the first timed record (a recording's header) is shown
+            # from the start, as the live run showed it: at time 0, not timeless.
+            self.backend.set_time(0.0)
         handler = self._handlers.get(record.kind)
         if handler is not None:
             handler(record)
@@ -177,6 +186,8 @@ class Scene:
 
     def set_geometry(self, geometry: ArrayGeometry) -> None:
         """Use ``geometry`` from now on; (re)draw the static outline and the region map."""
+        if geometry == self.geometry:
+            return  # a recording's header, then its scene record: drawn once, as live
         same = self.geometry is not None and (
             (self.geometry.rows, self.geometry.cols) == (geometry.rows, geometry.cols)
         )
@@ -254,6 +265,8 @@ class Scene:
 
     def _set_target(self, key: str, xy: tuple[float, float]) -> None:
         obj = self._object(key)
+        if obj.target == xy:
+            return  # shown already (a recording's header, then its scene record)
         obj.target = xy
         z = route_height(self._need_geometry())
         self.backend.log(
@@ -556,52 +569,3 @@ _EVENT_LEVELS: Mapping[str, str] = {
 def _short(value: Any) -> str:
     text = str(value)
     return text if len(text) <= 120 else text[:117] + "..."
-
-
-def _text_or_none(value: object) -> str | None:
-    return None if value is None else str(value)
-
-
-def _point(value: object) -> tuple[float, float] | None:
-    """(x, y) from a two-number list, else None."""
-    if isinstance(value, list | tuple) and len(value) == 2:
-        x, y = value
-        if isinstance(x, int | float) and isinstance(y, int | float):
-            return (float(x), float(y))
-    return None
-
-
-def _tile(value: object, geom: ArrayGeometry) -> tuple[int, int] | None:
-    if not (isinstance(value, list | tuple) and len(value) == 2):
-        return None
-    r, c = int(value[0]), int(value[1])
-    return (r, c) if 0 <= r < geom.rows and 0 <= c < geom.cols else None
-
-
-def _grid(value: object, geom: ArrayGeometry) -> FloatArray | None:
-    """A (rows, cols, 3) float grid from nested lists (None entries → NaN), or None."""
-    if not isinstance(value, list):
-        return None
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        return None
-    return arr if arr.shape == (geom.rows, geom.cols, 3) else None
-
-
-def _geometry_from(fields: Mapping[str, Any]) -> ArrayGeometry | None:
-    """The geometry a header or scene record gives: ``geometry`` (a full
-    ArrayGeometry mapping) or ``rows``/``cols``; None if neither (or invalid)."""
-    data = fields.get("geometry")
-    if isinstance(data, dict):
-        try:
-            return ArrayGeometry.model_validate(data)
-        except ValueError:
-            pass
-    rows, cols = fields.get("rows"), fields.get("cols")
-    if isinstance(rows, int) and isinstance(cols, int) and rows >= 1 and cols >= 1:
-        try:
-            return ArrayGeometry(rows=rows, cols=cols)
-        except ValueError:
-            return None
-    return None
