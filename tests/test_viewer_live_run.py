@@ -130,9 +130,12 @@ def test_plates_are_fk_of_the_tiles_state_reports(live_run: tuple[Path, Path, st
     assert reported, "no tile reported"
     assert reported <= set(TILES), reported
     plates = rows["/world/plates"]
-    # Every plates row is at the time of a state poll (a StateReport moved a plate).
+    # Every plates row is at the time of a state poll (a StateReport moved a plate)
+    # or of a command set (it recoloured the serving plates), and each poll is one.
     polls = {round(r["t"] - t0, 6) for r in states}
-    assert set(_times(plates)) <= polls
+    commands = {round(r["t"] - t0, 6) for r in records if r["kind"] == "commands"}
+    assert set(_times(plates)) <= polls | commands
+    assert min(polls) in set(_times(plates))  # the first reports drew the plates
     assert len(plates) >= 2
     # The last plates row: every tile's plate by FK of its last reported joint angles.
     theta = np.full((4, 4, 3), np.nan)

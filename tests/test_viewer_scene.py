@@ -19,7 +19,13 @@ from tilenet.viewer.entities import Boxes, Lines, MemoryBackend, Points, Scalars
 from tilenet.viewer.pacing import WallClockPacer
 from tilenet.viewer.records import Record, RecordingError, read_recording
 from tilenet.viewer.scene import Scene
-from tilenet.viewer.shapes import PHASE_COLOURS, plate_boxes, quaternions_from_matrices
+from tilenet.viewer.shapes import (
+    PHASE_COLOURS,
+    PLATE_COLOUR,
+    object_colour,
+    plate_boxes,
+    quaternions_from_matrices,
+)
 
 
 def _matrix(q: np.ndarray) -> np.ndarray:
@@ -220,3 +226,22 @@ def test_pacer_holds_virtual_time_to_the_wall_clock() -> None:
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="speed"):
             WallClockPacer(bad)
+
+
+def test_commands_colour_the_serving_plates_between_state_polls() -> None:
+    """On an array the plates move only at state polls: a command set must recolour
+    them at once, and the neutral set (every plate laid flat) serves no object."""
+    scene, mem = _scene()
+    header = {"format": "tilenet-run", "rows": 2, "cols": 2, "target": [130.5, 130.5]}
+    scene.handle(Record("header", None, header))
+    everyone = [[r, c, 0.0, 0.0, 90.0] for r in range(2) for c in range(2)]
+    scene.handle(Record("commands", 1.0, {"label": "neutral", "move": everyone}))
+    scene.handle(Record("commands", 1.02, {"label": "centre TILE(0,1)", "move": [everyone[1]]}))
+    scene.handle(Record("commands", 1.04, {"label": "hold", "move": [], "hold": everyone}))
+    colours = [
+        [tuple(c) for c in item.value.colours]  # type: ignore[union-attr]
+        for item in mem.by_path()[ent.PLATES]
+    ]
+    grey, cube = tuple(PLATE_COLOUR), tuple(object_colour(0))
+    assert colours == [[grey] * 4, [grey, cube, grey, grey], [grey] * 4]
+    assert [item.t for item in mem.by_path()[ent.PLATES]] == pytest.approx([0.0, 0.02, 0.04])

@@ -384,12 +384,13 @@ class Scene:
         key = self._key(rec)
         f = rec.fields
         self._serving = {t: k for t, k in self._serving.items() if k != key}
-        for item in f.get("move") or []:
+        # The state machine's "neutral" set lays every plate flat: it serves no object.
+        moves = [] if f.get("label") == "neutral" else (f.get("move") or [])
+        for item in [*moves, *(f.get("vibrate") or [])]:
             if isinstance(item, list) and len(item) >= 2:
                 self._serving[(int(item[0]), int(item[1]))] = key
-        for item in f.get("vibrate") or []:
-            if isinstance(item, list) and len(item) == 2:
-                self._serving[(int(item[0]), int(item[1]))] = key
+        if self.geometry is not None:
+            self._log_plates()  # the colours (an array's plates move only at state polls)
 
     def _plate_colours(self) -> npt.NDArray[np.uint8]:
         geom = self._need_geometry()
