@@ -131,7 +131,12 @@ def test_served_viewer_page_is_not_blank(watched: tuple[Path, Path], tmp_path: P
         scene.handle(header)
         scene.handle_all(records)
         assert backend.url is not None
-        png = screenshot(backend.url, tmp_path / "page.png", size=(1280, 720), timeout_s=240)
-        assert not image_is_blank(png.read_bytes())
+        # Strongly coloured pixels, measured at this size: Rerun's empty viewer 0.14 %,
+        # this 2×2 scene 2.0 % (its camera frames the small array in a corner), a
+        # 4×4 scene ≈ 10 %. 1 % tells them apart.
+        png = screenshot(
+            backend.url, tmp_path / "page.png", size=(1280, 720), timeout_s=240, min_fraction=0.01
+        )
+        assert not image_is_blank(png.read_bytes(), min_fraction=0.01)
     finally:
         backend.shutdown()

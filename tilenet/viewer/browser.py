@@ -150,8 +150,12 @@ def screenshot(
     settle_s: float = 10.0,
     timeout_s: float = 180.0,
     chromium: str | None = None,
+    min_fraction: float = 0.03,
 ) -> Path:
     """Save a PNG of ``url`` at ``out`` once it is not blank; returns ``out``.
+
+    Not blank: :func:`image_is_blank` with ``min_fraction`` (a small scene in a
+    large page colours less of it; Rerun's empty viewer colours 0.14 %).
 
     Raises :class:`BrowserError` when Chromium is missing or fails, or when every
     screenshot until ``timeout_s`` (s of wall time) was blank (the blank one is
@@ -180,7 +184,8 @@ def screenshot(
             while True:
                 shot = pipe.call("Page.captureScreenshot", deadline, session, format="png")
                 png = base64.b64decode(shot["data"])
-                if not image_is_blank(png) or time.monotonic() + 3.0 > deadline:
+                blank = image_is_blank(png, min_fraction=min_fraction)
+                if not blank or time.monotonic() + 3.0 > deadline:
                     break
                 time.sleep(3.0)
         finally:
@@ -195,6 +200,6 @@ def screenshot(
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(png)
-    if image_is_blank(png):
+    if image_is_blank(png, min_fraction=min_fraction):
         raise BrowserError(f"the page stayed blank for {timeout_s:.0f} s (saved {path})")
     return path
