@@ -8,6 +8,7 @@ records go through the same scene (``docs/viewer.md``)::
     tilenet view out/sim/run.jsonl                       # serve the web viewer, print its address
     tilenet view out/sim/run.jsonl --save run.rrd        # a Rerun file (rerun run.rrd)
     tilenet view out/sim/run.jsonl --animate cube.gif    # an animation (no viewer needed)
+    tilenet view out/sim/run.jsonl --frame end.png       # a still of the end (--frame-at S)
     tilenet view out/sim/run.jsonl --screenshot view.png # the viewer's page, by headless Chromium
 
 Recordings of simulated runs watched with ``--view``/``--animate`` (or
@@ -54,6 +55,16 @@ def register(subparsers: Any) -> None:
         "--anim-speed", type=float, default=2.0, help="run seconds per animation second (2)"
     )
     p.add_argument(
+        "--frame", type=Path, metavar="OUT.png", help="write a still of the run's end (matplotlib)"
+    )
+    p.add_argument(
+        "--frame-at",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the still at S s from the run's first record instead",
+    )
+    p.add_argument(
         "--screenshot",
         type=Path,
         metavar="PNG",
@@ -91,22 +102,43 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError("--screenshot needs the served viewer: drop --no-serve")
     if args.save is not None and args.save.suffix != ".rrd":
         raise UsageError(f"--save must end in .rrd, got {str(args.save)!r}")
-    for path in (args.save, args.animate, args.screenshot):
+    _check_frame(args)
+    for path in (args.save, args.animate, args.screenshot, args.frame):
         if path is not None and str(path.parent) and not path.parent.is_dir():
             raise UsageError(f"cannot write {path}: no folder {path.parent}")
 
 
-def _backends(args: argparse.Namespace, title: str) -> tuple[Any, Any]:
-    """(Rerun backend or None, animation backend or None)."""
-    rerun = anim = None
-    if args.animate is not None:
-        from tilenet.viewer.animation import AnimationBackend, AnimationError
+def _check_frame(args: argparse.Namespace) -> None:
+    if args.frame is not None and args.frame.suffix.lower() != ".png":
+        raise UsageError(f"--frame must end in .png, got {str(args.frame)!r}")
+    if args.frame_at is not None and not (math.isfinite(args.frame_at) and args.frame_at >= 0):
+        raise UsageError(f"--frame-at must be >= 0 s, got {args.frame_at}")
+    if args.frame_at is not None and args.frame is None:
+        raise UsageError("--frame-at needs --frame OUT.png")
 
-        try:
-            anim = AnimationBackend(args.animate, fps=args.fps, speed=args.anim_speed, title=title)
-        except (AnimationError, ImportError) as exc:
-            raise UsageError(str(exc)) from None
-    serve = not args.no_serve and (args.animate is None or args.screenshot is not None)
+
+def _drawn(args: argparse.Namespace, title: str) -> list[Any]:
+    """The matplotlib backends asked for: the animation, the still."""
+    from tilenet.viewer.animation import AnimationBackend, AnimationError, FrameBackend
+
+    out: list[Any] = []
+    try:
+        if args.animate is not None:
+            out.append(
+                AnimationBackend(args.animate, fps=args.fps, speed=args.anim_speed, title=title)
+            )
+        if args.frame is not None:
+            out.append(FrameBackend(args.frame, at_s=args.frame_at, title=title))
+    except (AnimationError, ImportError) as exc:
+        raise UsageError(str(exc)) from None
+    return out
+
+
+def _backends(args: argparse.Namespace, title: str) -> tuple[Any, list[Any]]:
+    """(Rerun backend or None, the matplotlib backends)."""
+    rerun = None
+    drawn = _drawn(args, title)
+    serve = not args.no_serve and (not drawn or args.screenshot is not None)
     if serve or args.save is not None:
         from tilenet.viewer.rerun_backend import RerunBackend, ViewerUnavailable
 
@@ -122,7 +154,7 @@ def _backends(args: argparse.Namespace, title: str) -> tuple[Any, Any]:
             raise UsageError(str(exc)) from None
         except (OSError, RuntimeError) as exc:
             raise UsageError(f"cannot start the viewer: {exc}") from None
-    return rerun, anim
+    return rerun, drawn
 
 
 def run(args: argparse.Namespace) -> int:
@@ -135,10 +167,10 @@ def run(args: argparse.Namespace) -> int:
         header, records = read_recording(args.recording)
     except (RecordingError, ImportError) as exc:
         raise UsageError(str(exc)) from None
-    rerun, anim = _backends(args, args.recording.name)
-    parts: list[ViewBackend] = [b for b in (rerun, anim) if b is not None]
+    rerun, drawn = _backends(args, args.recording.name)
+    parts: list[ViewBackend] = [b for b in (rerun, *drawn) if b is not None]
     if not parts:
-        raise UsageError("nothing to do: give --save or --animate with --no-serve")
+        raise UsageError("nothing to do: give --save, --animate or --frame with --no-serve")
     scene = Scene(parts[0] if len(parts) == 1 else FanoutBackend(*parts))
     scene.handle(header)
     n = scene.handle_all(records)
@@ -146,8 +178,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"tilenet view: {n} records of {args.recording}, {scene.now:.1f} s", file=sys.stderr)
     if args.save is not None:
         print(f"tilenet view: wrote {args.save}", file=sys.stderr)
-    if anim is not None and anim.written is not None:
-        print(f"tilenet view: wrote {anim.written}", file=sys.stderr)
+    for b in drawn:
+        if b.written is not None:
+            print(f"tilenet view: wrote {b.written}", file=sys.stderr)
     if rerun is not None and rerun.url is not None:
         return _serve(args, rerun.url)
     return EXIT_OK

@@ -107,6 +107,26 @@ def test_view_animates_a_recording(tmp_path: Path, capsys: pytest.CaptureFixture
     assert f"wrote {gif}" in capsys.readouterr().err
 
 
+def test_view_draws_a_still(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import numpy as np
+    from PIL import Image
+
+    rec = _recording(tmp_path / "run.jsonl")
+    _fails(["view", str(rec), "--frame", str(tmp_path / "a.jpg")], capsys, "must end in .png")
+    _fails(["view", str(rec), "--frame", "a.png", "--frame-at", "-1"], capsys, ">= 0 s")
+    _fails(["view", str(rec), "--frame-at", "1"], capsys, "needs --frame")
+    end, early = tmp_path / "end.png", tmp_path / "early.png"
+    assert main(["view", str(rec), "--no-serve", "--frame", str(end)]) == 0
+    assert f"wrote {end}" in capsys.readouterr().err
+    argv = ["view", str(rec), "--no-serve", "--frame", str(early), "--frame-at", "0.5"]
+    assert main(argv) == 0
+    with Image.open(end) as a, Image.open(early) as b:
+        assert a.size == b.size == (800, 450)  # 8 × 4.5 in at 100 dpi
+        pa, pb = np.asarray(a.convert("RGB")), np.asarray(b.convert("RGB"))
+    # The cube moved 5 mm a record for 3.9 s: the end shows a longer trail and curve.
+    assert (pa != pb).any(axis=-1).mean() > 0.001
+
+
 def test_sim_run_view_options_are_checked_first(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -38,7 +38,7 @@ from tilenet.viewer.entities import (
     Text,
 )
 
-__all__ = ["AnimationBackend", "AnimationError", "render_frame"]
+__all__ = ["AnimationBackend", "AnimationError", "FrameBackend", "render_frame"]
 
 FloatArray = npt.NDArray[np.float64]
 SUFFIXES = (".gif", ".mp4")
@@ -159,16 +159,71 @@ class AnimationBackend:
         self.written = _write(self)
 
 
-def _write(anim: AnimationBackend) -> Path:
+class FrameBackend(AnimationBackend):
+    """One still (a PNG at ``path``) of the scene at run time ``at_s`` (s from the
+    run's first record; None: at the end), drawn like an animation's frame."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        at_s: float | None = None,
+        size: tuple[float, float] = (8.0, 4.5),
+        dpi: int = 100,
+        title: str = "",
+    ) -> None:
+        p = Path(path)
+        if p.suffix.lower() != ".png":
+            raise AnimationError(f"--frame must end in .png, got {str(path)!r}")
+        if at_s is not None and not (math.isfinite(at_s) and at_s >= 0):
+            raise AnimationError(f"--frame-at must be >= 0 s, got {at_s}")
+        # The animation's state (latest values, series), without its frame clock.
+        self.path, self.size, self.dpi, self.title, self.at_s = p, size, dpi, title, at_s
+        self.fps = self.speed = 1.0
+        self.frames = []
+        self.series = defaultdict(list)
+        self._latest, self._static = {}, {}
+        self._t, self._next, self._last_log = 0.0, math.inf, ""
+        self.written = None
+
+    def set_time(self, t: float) -> None:
+        if self.at_s is not None and t > self.at_s and not self.frames:
+            self.frames.append(_Frame(self._t, {**self._static, **self._latest}, self._last_log))
+        self._t = t
+
+    def close(self) -> None:
+        """Draw the still and write it (once)."""
+        if self.written is not None:
+            return
+        frame = self.frames[0] if self.frames else None
+        if frame is None:
+            frame = _Frame(self._t, {**self._static, **self._latest}, self._last_log)
+        fig = _figure(self)
+        render_frame(fig, frame.values, self.series, frame.t, title=self.title, log=frame.last_log)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(self.path, dpi=self.dpi)
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+        self.written = self.path
+
+
+def _figure(anim: AnimationBackend) -> Any:
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from matplotlib import animation
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise AnimationError("animations need matplotlib: pip install 'tilenet[plot]'") from exc
-    fig = plt.figure(figsize=anim.size, dpi=anim.dpi)
+    return plt.figure(figsize=anim.size, dpi=anim.dpi)
+
+
+def _write(anim: AnimationBackend) -> Path:
+    fig = _figure(anim)
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
     if anim.path.suffix.lower() == ".gif":
         writer: Any = animation.PillowWriter(fps=round(anim.fps))
     else:
