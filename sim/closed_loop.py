@@ -50,7 +50,13 @@ from sim.physics.backends import PHYSICS_BACKENDS, backend_available, make_physi
 from sim.surface_loop import ClosedLoopError, SurfaceLoop
 from sim.tracking import GroundTruthTracker
 from sim.virtual_array import VirtualArray, VirtualArrayConfig, run_virtual
-from tilenet.control import Controller, ControllerConfig, StepResult
+from tilenet.control import (
+    ControllerConfig,
+    ControllerContext,
+    StepResult,
+    controller_name_for,
+    make_controller,
+)
 from tilenet.coordinator import Coordinator, Event, EventKind, EventSink, RunRecorder
 from tilenet.geometry import ArrayGeometry
 from tilenet.host import DEFAULT_RETRY, ArrayClient
@@ -101,7 +107,9 @@ class SimRunSpec:
     (loop s); ``pose_rate_hz``, ``physics_dt`` (s), ``record_hz`` of the
     coupling; tracker ``noise_mm``, ``latency_s``, ``tracker_hz``;
     ``realtime``: run on the wall clock instead of virtual time; ``task`` a
-    label for records; ``object_params`` replaces the object's contact model.
+    label for records; ``object_params`` replaces the object's contact model;
+    ``controller_name`` the controller (:mod:`tilenet.control.registry`; None:
+    the paper's state machine).
     """
 
     rows: int = 2
@@ -125,6 +133,8 @@ class SimRunSpec:
     task: str = "point-to-point"
     #: Contact parameters replacing the object's defaults (friction, rolling resistance).
     object_params: ObjectSpec | None = None
+    #: The controller by name (entry point group ``tilenet.controllers``; None: "paper").
+    controller_name: str | None = None
 
     def geometry(self) -> ArrayGeometry:
         geom = self.array or ArrayGeometry()
@@ -193,6 +203,7 @@ class SimRunSpec:
                 "mu_kinetic": self.object_params.mu_kinetic,
                 "rolling_resistance": self.object_params.rolling_resistance,
             },
+            **({} if self.controller_name is None else {"controller": self.controller_name}),
         }
 
 
@@ -358,7 +369,17 @@ async def run_closed_loop(
     tally = _Tally()
     async with va, HostSession(va.host, retry=DEFAULT_RETRY) as session:
         client = ArrayClient(session, grid=(spec.rows, spec.cols))
-        controller = Controller(partition, spec.targets[0], spec.controller_config())
+        context = ControllerContext(
+            geom,
+            partition,
+            spec.object.value,
+            0,
+            (float(spec.targets[0][0]), float(spec.targets[0][1])),
+            spec.controller_config(),
+        )
+        controller = make_controller(
+            context, controller_name_for(spec.object.value, spec.controller_name)
+        )
         events = EventSink()
         coord = Coordinator(
             client,

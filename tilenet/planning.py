@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 from typing import Literal
 
@@ -44,6 +45,7 @@ from tilenet.pose_table import Transition
 from tilenet.regions import RegionError, RegionId, RegionKind, RegionPartition
 
 __all__ = [
+    "ImposedPathError",
     "NoPathError",
     "Plan",
     "PlanningWeights",
@@ -79,6 +81,17 @@ class NoPathError(RegionError):
         self.target_blocked = target_blocked
         why = "the target region is blocked" if target_blocked else "blocked regions cut it off"
         super().__init__(f"no path from {start} to {target}: {why}")
+
+
+class ImposedPathError(RegionError):
+    """A path handed to :meth:`Route.impose` that the object cannot follow: ``path``
+    is what arrived, ``expected`` what it must be."""
+
+    def __init__(self, path: Sequence[RegionId], expected: str) -> None:
+        self.path = tuple(path)
+        self.expected = expected
+        names = " → ".join(str(r) for r in path) or "(empty)"
+        super().__init__(f"cannot follow path {names}: expected {expected}")
 
 
 class _Model(BaseModel):
@@ -368,7 +381,11 @@ class Route:
 
     Sans-I/O: the controller calls :meth:`enter` with each *confirmed* region
     entry (after its dwell time) and reads :attr:`plan`. A replan is a lookup in
-    the planner's cached tree.
+    the planner's cached tree. A path chosen elsewhere (the coordinator's
+    cooperative planner, :mod:`tilenet.cooperative`) can be :meth:`imposed
+    <impose>`: it is then followed entry by entry until the object goes
+    somewhere else or the weights change, when the route falls back to the
+    shortest path (a replan).
     """
 
     def __init__(self, planner: RegionPlanner, start: RegionId, target: RegionId) -> None:
@@ -377,6 +394,32 @@ class Route:
         self.plan = planner.plan(start, target)
         self._version = planner.version
         self.replans = 0
+        #: The plan in force was imposed (not the planner's shortest path).
+        self.imposed = False
+
+    def impose(self, path: Sequence[RegionId]) -> Plan:
+        """Follow ``path`` instead of the shortest path: it must start at the current
+        region, end at the target, and step only into enterable edge neighbours
+        (it may come back on itself, e.g. to make way for another object).
+        Raises :class:`ImposedPathError`."""
+        p = tuple(path)
+        if not p or p[0] != self.plan.current or p[-1] != self.target:
+            raise ImposedPathError(p, f"a path from {self.plan.current} to {self.target}")
+        self.plan = Plan(p, self._path_cost(p))
+        self._version = self.planner.version
+        self.imposed = True
+        return self.plan
+
+    def _path_cost(self, path: tuple[RegionId, ...]) -> float:
+        cost = 0.0
+        for u, v in pairwise(path):
+            w = self.planner.edge_weight(u, v)
+            if not math.isfinite(w):
+                raise ImposedPathError(
+                    path, f"steps into edge neighbours that may be entered, not {u} → {v}"
+                )
+            cost += w
+        return cost
 
     @property
     def current(self) -> RegionId:
@@ -396,6 +439,11 @@ class Route:
         if region == self.plan.current and not stale:
             return RouteUpdate(self.plan, False, "same region")
         expected = region == self.plan.next
+        if self.imposed and expected and not stale:
+            rest = self.plan.path[1:]
+            self.plan = Plan(rest, self._path_cost(rest))
+            return RouteUpdate(self.plan, False, "as planned")
+        self.imposed = False
         self.plan = self.planner.plan(region, self.target)
         self._version = self.planner.version
         if expected and not stale:

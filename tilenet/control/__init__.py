@@ -2,11 +2,15 @@
 
 Modules: ``config`` (:class:`ControllerConfig`, TOML loading), ``commands``
 (the per-tick :class:`CommandSet`: MOVE / HOLD / VIBRATE per tile),
-``centring`` (the PID on tilt), ``state_machine`` (:class:`Controller`, the
-transition table), ``material_policy`` (the material check on a command set and
-the warn / saturate / refuse policies). Nothing here does I/O or reads a clock:
-the coordinator (:mod:`tilenet.coordinator`) feeds in loop times and samples
-and sends the commands.
+``centring`` (the PID on tilt), ``phases`` (what every controller reports:
+:class:`Phase`, :class:`StepResult`), ``interface`` (the per-object controller
+contract, :class:`ObjectController`), ``state_machine`` (:class:`Controller`,
+the paper's machine and its transition table), ``registry`` (controllers by
+name, entry point group ``tilenet.controllers``), ``material_policy`` (the
+material check on a command set and the warn / saturate / refuse policies).
+Nothing here does I/O or reads a clock: the coordinator
+(:mod:`tilenet.coordinator`) feeds in loop times and samples and sends the
+commands.
 """
 
 from tilenet.control.centring import CentringOutput, CentringPID
@@ -18,17 +22,21 @@ from tilenet.control.config import (
     RuntimeConfig,
     load_controller_config,
 )
+from tilenet.control.interface import (
+    ControllerContext,
+    ControllerFactory,
+    MoveGate,
+    ObjectController,
+)
 from tilenet.control.material_policy import (
     MaterialDecision,
     apply_material_policy,
     predicted_poses,
 )
-from tilenet.control.state_machine import (
+from tilenet.control.phases import (
+    ACTIVE_PHASES,
     TERMINAL_PHASES,
-    TRANSITIONS,
-    Controller,
     ControllerState,
-    ControllerStateError,
     Event,
     Phase,
     PhaseChange,
@@ -36,8 +44,23 @@ from tilenet.control.state_machine import (
     StepResult,
     TargetError,
 )
+from tilenet.control.registry import (
+    DEFAULT_CONTROLLER,
+    ENTRY_POINT_GROUP,
+    ControllerLoadError,
+    UnknownControllerError,
+    available_controllers,
+    controller_factory,
+    controller_name_for,
+    make_controller,
+    paper_controller,
+)
+from tilenet.control.state_machine import TRANSITIONS, Controller, ControllerStateError
 
 __all__ = [
+    "ACTIVE_PHASES",
+    "DEFAULT_CONTROLLER",
+    "ENTRY_POINT_GROUP",
     "TERMINAL_PHASES",
     "TRANSITIONS",
     "CentringGains",
@@ -47,6 +70,9 @@ __all__ = [
     "CommandSet",
     "Controller",
     "ControllerConfig",
+    "ControllerContext",
+    "ControllerFactory",
+    "ControllerLoadError",
     "ControllerState",
     "ControllerStateError",
     "Event",
@@ -54,6 +80,8 @@ __all__ = [
     "MaterialDecision",
     "MaterialPolicy",
     "Move",
+    "MoveGate",
+    "ObjectController",
     "Phase",
     "PhaseChange",
     "RegionEntry",
@@ -61,8 +89,14 @@ __all__ = [
     "StepResult",
     "TargetError",
     "TileCommand",
+    "UnknownControllerError",
     "Vibrate",
     "apply_material_policy",
+    "available_controllers",
+    "controller_factory",
+    "controller_name_for",
     "load_controller_config",
+    "make_controller",
+    "paper_controller",
     "predicted_poses",
 ]

@@ -13,19 +13,20 @@ coordinator turns the tiles whose command changed into wire messages
 
 A set is stored as arrays (``poses`` (rows, cols, 3), ``kinds`` (rows, cols))
 so a 32×32 step stays cheap; :meth:`CommandSet.command` and
-:meth:`CommandSet.items` give the per-tile values.
+:meth:`CommandSet.items` give the per-tile values. :func:`compose` makes one
+set from the parts of several controllers (several objects on one array).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
 import numpy.typing as npt
 
-from tilenet.aliases import Pose, TileIndex
+from tilenet.aliases import NEUTRAL_POSE, Pose, TileIndex
 
 __all__ = [
     "CommandKind",
@@ -34,6 +35,7 @@ __all__ = [
     "Move",
     "TileCommand",
     "Vibrate",
+    "compose",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -189,3 +191,34 @@ class CommandSet:
             self.vibrate_amplitude_mm,
             self.vibrate_frequency_hz,
         )
+
+
+def compose(
+    shape: tuple[int, int],
+    parts: Sequence[tuple[CommandSet, Iterable[TileIndex]]],
+    *,
+    saturate: bool,
+    label: str,
+) -> CommandSet:
+    """One command set from several: each ``(commands, tiles)`` part gives its
+    commands on its ``tiles`` (which no other part names); every other tile goes
+    to :data:`~tilenet.aliases.NEUTRAL_POSE`. The vibration of the first part
+    with a vibrating tile applies to every vibrating tile.
+    """
+    poses = np.empty((*shape, 3))
+    poses[...] = NEUTRAL_POSE
+    kinds = np.zeros(shape, dtype=np.int8)
+    amplitude = frequency = 0.0
+    claimed: set[TileIndex] = set()
+    for cmds, tiles in parts:
+        if cmds.shape != shape:
+            raise ValueError(f"command sets differ in shape: {cmds.shape} vs {shape}")
+        for t in tiles:
+            if t in claimed:
+                raise ValueError(f"tile {t} is given by two parts")
+            claimed.add(t)
+            kinds[t] = cmds.kinds[t]
+            poses[t] = cmds.poses[t]
+            if kinds[t] == CommandKind.VIBRATE and amplitude == frequency == 0.0:
+                amplitude, frequency = cmds.vibrate_amplitude_mm, cmds.vibrate_frequency_hz
+    return CommandSet(poses, kinds, saturate, label, amplitude, frequency)

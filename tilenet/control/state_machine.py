@@ -28,6 +28,13 @@ Rules (paper, "Controller" and "Experimental Setup"; thresholds in
 7. An object whose centre stays off the array for ``dwell_s`` stops the run:
    every tile holds (OFF_ARRAY). No path to the target (dead tiles, blocked
    regions) does the same (NO_PATH).
+8. With several objects (not in the paper: :mod:`tilenet.control.interface`),
+   every move from A to B first asks the coordinator's :attr:`Controller.gate`
+   for the tiles of A and B; until it grants them the machine WAITs with its
+   own tiles neutral (a granted move restarts the stuck clock). A route the
+   coordinator imposes (:meth:`Controller.follow`) replaces the shortest path;
+   the target counts as entered only at the end of that route (it may pass
+   through the target region on the way, or leave it to make way).
 
 Theory of operation: the machine is sans-I/O. :meth:`Controller.step` takes the
 loop time, the newest :class:`~tilenet.tracking.TrackSample` and the tracker's
@@ -40,15 +47,19 @@ table does not allow in the current phase raises :class:`ControllerStateError`
 (a bug, never the object's behaviour). Reaching, leaving the array and having
 no path are final until :meth:`Controller.set_target` names a new target.
 
+This is one :class:`~tilenet.control.interface.ObjectController`: its
+hooks are :meth:`Controller.dwell_s` (rule 1) and :attr:`Controller.planner`
+(region costs from ``config.planning``); a subclass may change the commands of
+a move by overriding :meth:`Controller.transition_commands`. Phases, events
+and results are the shared ones of :mod:`tilenet.control.phases`.
+
 Units: mm and rad, array frame (x east, y north); times in loop seconds.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
-from enum import StrEnum
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -57,8 +68,20 @@ from tilenet.aliases import NEUTRAL_POSE, TileIndex
 from tilenet.control.centring import CentringPID
 from tilenet.control.commands import CommandSet
 from tilenet.control.config import ControllerConfig
-from tilenet.planning import NoPathError, RegionPlanner, Route
-from tilenet.regions import RegionError, RegionId, RegionKind, RegionPartition
+from tilenet.control.interface import MoveGate
+from tilenet.control.phases import (
+    ACTIVE_PHASES,
+    TERMINAL_PHASES,
+    ControllerState,
+    Event,
+    Phase,
+    PhaseChange,
+    RegionEntry,
+    StepResult,
+    TargetError,
+)
+from tilenet.planning import ImposedPathError, NoPathError, RegionPlanner, Route
+from tilenet.regions import RegionId, RegionKind, RegionPartition
 from tilenet.tracking.base import TrackingState, TrackSample
 from tilenet.transitions import TransitionPoseMap
 
@@ -74,39 +97,7 @@ __all__ = [
     "RegionEntry",
     "StepResult",
     "TargetError",
-]
-
-
-class Phase(StrEnum):
-    """What the controller is doing."""
-
-    STARTING = "STARTING"  #: no region confirmed yet; tiles neutral
-    CENTRING = "CENTRING"  #: PID-centring the object on a tile on the way
-    MOVING = "MOVING"  #: table poses for current → next region
-    VIBRATING = "VIBRATING"  #: stuck: the moving poses, every tile vibrating
-    POSITIONING = "POSITIONING"  #: PID toward the target point on the target tile
-    REACHED = "REACHED"  #: target reached; tiles neutral (final)
-    TRACKING_LOST = "TRACKING_LOST"  #: object not visible; tiles hold
-    OFF_ARRAY = "OFF_ARRAY"  #: object left the array; tiles hold (final)
-    NO_PATH = "NO_PATH"  #: the target cannot be reached; tiles hold (final)
-
-
-class Event(StrEnum):
-    """Why the phase changes."""
-
-    ENTERED_TILE = "entered tile"  #: a TILE region on the way (centre there first)
-    ENTERED_REGION = "entered region"  #: a region to pass through
-    ENTERED_TARGET_TILE = "entered target tile"
-    ENTERED_TARGET = "entered target region"  #: a non-TILE target: reached on entry
-    CENTRED = "centred"
-    CENTRING_TIMEOUT = "centring timed out"
-    STUCK = "stuck"
-    AT_TARGET = "at target"
-    LOST = "tracking lost"
-    FOUND = "tracking back"
-    LEFT_ARRAY = "left the array"
-    NO_PATH = "no path"
-    NEW_TARGET = "new target"
+]  # the phases and results are re-exported from tilenet.control.phases
 
 
 #: ``None`` as a destination means "the phase before tracking was lost".
@@ -130,8 +121,9 @@ TRANSITIONS: dict[Phase, dict[Event, Phase | None]] = {
         Event.CENTRED: Phase.MOVING,
         Event.CENTRING_TIMEOUT: Phase.MOVING,
     },
-    Phase.MOVING: {**_ENTRIES, Event.STUCK: Phase.VIBRATING},
-    Phase.VIBRATING: {**_ENTRIES},
+    Phase.MOVING: {**_ENTRIES, Event.STUCK: Phase.VIBRATING, Event.BLOCKED: Phase.WAITING},
+    Phase.VIBRATING: {**_ENTRIES, Event.BLOCKED: Phase.WAITING},
+    Phase.WAITING: {**_ENTRIES, Event.GRANTED: Phase.MOVING},
     Phase.POSITIONING: {**_ENTRIES, Event.AT_TARGET: Phase.REACHED},
     Phase.TRACKING_LOST: {
         Event.FOUND: RESUME,
@@ -142,13 +134,15 @@ TRANSITIONS: dict[Phase, dict[Event, Phase | None]] = {
     Phase.OFF_ARRAY: {},
     Phase.NO_PATH: {Event.NEW_TARGET: Phase.STARTING},
 }
-for _phase in (Phase.STARTING, Phase.CENTRING, Phase.MOVING, Phase.VIBRATING, Phase.POSITIONING):
+for _phase in (
+    Phase.STARTING,
+    Phase.CENTRING,
+    Phase.MOVING,
+    Phase.VIBRATING,
+    Phase.POSITIONING,
+    Phase.WAITING,
+):
     TRANSITIONS[_phase][Event.NEW_TARGET] = Phase.STARTING
-
-#: Phases left only through :meth:`Controller.set_target` (or never, OFF_ARRAY).
-TERMINAL_PHASES = frozenset({Phase.REACHED, Phase.OFF_ARRAY, Phase.NO_PATH})
-
-_ACTIVE = frozenset({Phase.CENTRING, Phase.MOVING, Phase.VIBRATING, Phase.POSITIONING})
 
 
 class ControllerStateError(RuntimeError):
@@ -161,85 +155,6 @@ class ControllerStateError(RuntimeError):
         super().__init__(
             f"can't handle event {event.name} in phase {phase.name}; allowed: {allowed}"
         )
-
-
-class TargetError(RegionError):
-    """A target point that is not on the array: ``target`` (x, y) mm, ``outline``
-    the array's (x_min, x_max, y_min, y_max) mm."""
-
-    def __init__(
-        self, target: tuple[float, float], outline: tuple[float, float, float, float]
-    ) -> None:
-        self.target = target
-        self.outline = outline
-        x0, x1, y0, y1 = outline
-        super().__init__(
-            f"target ({target[0]:.1f}, {target[1]:.1f}) mm is off the array: expected "
-            f"x in [{x0:.1f}, {x1:.1f}] and y in [{y0:.1f}, {y1:.1f}] mm"
-        )
-
-
-@dataclass(frozen=True, slots=True)
-class ControllerState:
-    """The paper's controller state after one step.
-
-    ``object_xy`` (mm, array frame) is None while the object is not visible;
-    ``region`` is the confirmed region (None before the first); ``next_region``
-    the planned next one (None at the target); ``time_in_region`` (s) since the
-    region was confirmed (or tracking resumed); ``moving`` whether the tiles are
-    being driven (an active phase) rather than holding or neutral;
-    ``candidate`` the region the object is in now, pending its dwell;
-    ``distance_mm`` to the centring or target point while one applies.
-    """
-
-    time: float
-    phase: Phase
-    object_xy: tuple[float, float] | None
-    region: RegionId | None
-    region_kind: RegionKind | None
-    next_region: RegionId | None
-    time_in_region: float
-    moving: bool
-    candidate: RegionId | None
-    distance_mm: float | None
-    target: tuple[float, float]
-    target_region: RegionId
-
-
-@dataclass(frozen=True, slots=True)
-class PhaseChange:
-    """One transition of the machine, for the structured log."""
-
-    time: float
-    old: Phase
-    new: Phase
-    event: Event
-    detail: str = ""
-
-
-@dataclass(frozen=True, slots=True)
-class RegionEntry:
-    """A confirmed region entry and what it did to the route."""
-
-    time: float
-    region: RegionId
-    previous: RegionId | None
-    replanned: bool
-    reason: str
-    path: tuple[RegionId, ...]
-
-
-@dataclass(frozen=True, slots=True)
-class StepResult:
-    state: ControllerState
-    commands: CommandSet
-    changes: tuple[PhaseChange, ...]
-    entries: tuple[RegionEntry, ...]
-
-    @property
-    def done(self) -> bool:
-        """True in a final phase (reached, off the array, no path)."""
-        return self.state.phase in TERMINAL_PHASES
 
 
 class Controller:
@@ -282,6 +197,9 @@ class Controller:
         self._entries: list[RegionEntry] = []
         self._distance: float | None = None
         self.no_path: NoPathError | None = None
+        #: The coordinator's reservations: asked before every move (None: all granted).
+        self.gate: MoveGate | None = None
+        self._imposed: tuple[RegionId, ...] | None = None
         self.dead_tiles: frozenset[TileIndex] = frozenset()
         self.dead_links: frozenset[tuple[TileIndex, TileIndex]] = frozenset()
         # Cached command sets: table poses per (current, next), hold and neutral.
@@ -291,6 +209,7 @@ class Controller:
         self._hold = CommandSet.hold(self.shape)
         self._moves: dict[tuple[RegionId, RegionId], CommandSet] = {}
         self._vibrations: dict[tuple[RegionId, RegionId], CommandSet] = {}
+        self._waiting: dict[RegionId, CommandSet] = {}
         self._last_commands = self._neutral
         self._set_target_point(target)
 
@@ -309,6 +228,7 @@ class Controller:
         self._set_target_point(target)
         self.route = None
         self.no_path = None
+        self._imposed = None
         if self.phase is Phase.OFF_ARRAY:
             return
         self._fire(Event.NEW_TARGET, now, f"target ({self.target[0]:.1f}, {self.target[1]:.1f})")
@@ -356,6 +276,34 @@ class Controller:
                 )
         return frozenset(blocked)
 
+    def follow(self, path: Sequence[RegionId], now: float) -> None:
+        """Follow ``path`` (region ids from the confirmed region — or, before the
+        first confirmation, from the region the object starts in — to the target
+        region) instead of the planner's shortest path. Raises
+        :class:`~tilenet.planning.ImposedPathError` for a path that does not fit.
+
+        A machine that had reached its target (or found no path) starts again
+        when the path leaves the target region (the object makes way for another).
+        """
+        p = tuple(path)
+        if not p or p[-1] != self.target_region:
+            raise ImposedPathError(p, f"a path ending at the target region {self.target_region}")
+        if self.route is None or self.confirmed is None:
+            self._imposed = p
+            return
+        if p[0] != self.confirmed:
+            raise ImposedPathError(p, f"a path from the confirmed region {self.confirmed}")
+        self.route.impose(p)
+        if self.phase in (Phase.REACHED, Phase.NO_PATH) and len(p) > 1:
+            self.no_path = None
+            self._fire(Event.NEW_TARGET, now, "route imposed: " + " → ".join(map(str, p)))
+            self._confirm(self.confirmed, now)
+
+    def dwell_s(self, region: RegionId) -> float:
+        """Seconds the object must stay in ``region`` to count as entered (rule 1):
+        ``config.dwell_s`` for every region (a hook for other controllers)."""
+        return self.config.dwell_s
+
     # -- the step ------------------------------------------------------------------------
 
     def step(self, now: float, sample: TrackSample | None, tracking: TrackingState) -> StepResult:
@@ -368,6 +316,7 @@ class Controller:
             commands,
             tuple(self._changes),
             tuple(self._entries),
+            self._served(),
         )
         self._changes.clear()
         self._entries.clear()
@@ -405,7 +354,8 @@ class Controller:
             self.candidate = rid
             self.candidate_since = now
             self._has_candidate = True
-        held = now - self.candidate_since >= self.config.dwell_s
+        dwell = self.config.dwell_s if rid is None else self.dwell_s(rid)
+        held = now - self.candidate_since >= dwell
         if not held:
             return
         if rid is None:
@@ -423,6 +373,9 @@ class Controller:
             if self.route is None:
                 self.route = Route(self.planner, rid, self.target_region)
                 replanned, reason = False, "start"
+                imposed, self._imposed = self._imposed, None
+                if imposed is not None and imposed[0] == rid:
+                    self.route.impose(imposed)
                 plan = self.route.plan
             else:
                 update = self.route.enter(rid)
@@ -431,7 +384,7 @@ class Controller:
             self._to_no_path(exc, now)
             return
         self._entries.append(RegionEntry(now, rid, previous, replanned, reason, plan.path))
-        if rid == self.target_region:
+        if rid == self.target_region and plan.next is None:
             event = (
                 Event.ENTERED_TARGET_TILE if rid.kind is RegionKind.TILE else Event.ENTERED_TARGET
             )
@@ -487,6 +440,12 @@ class Controller:
         nxt = self.route.next
         if nxt is None:  # only a stale route can get here; hold rather than guess
             return self._hold
+        if self.gate is not None and not self.gate(self.confirmed, nxt):
+            if self.phase is not Phase.WAITING:
+                self._fire(Event.BLOCKED, now, f"{self.confirmed} → {nxt}")
+            return self._waiting_commands(self.confirmed)
+        if self.phase is Phase.WAITING:
+            self._fire(Event.GRANTED, now, f"{self.confirmed} → {nxt}")
         moving_for = now - self.phase_since
         if self.phase is Phase.MOVING and moving_for >= cfg.stuck_s:
             self._fire(Event.STUCK, now, f"{moving_for:.2f} s moving in {self.confirmed}")
@@ -516,9 +475,24 @@ class Controller:
         poses[row, col] = out.pose
         return CommandSet.move(poses, saturate=self.config.saturate, label=f"{label} {region}")
 
+    def _waiting_commands(self, region: RegionId) -> CommandSet:
+        """Every tile neutral (the coordinator sends only this object's own tiles)."""
+        cached = self._waiting.get(region)
+        if cached is None:
+            cached = self._neutral.with_poses(self._neutral_poses, label=f"waiting in {region}")
+            self._waiting[region] = cached
+        return cached
+
     def _transition_commands(
         self, current: RegionId, nxt: RegionId, *, vibrate: bool
     ) -> CommandSet:
+        return self.transition_commands(current, nxt, vibrate=vibrate)
+
+    def transition_commands(self, current: RegionId, nxt: RegionId, *, vibrate: bool) -> CommandSet:
+        """Every tile's command for moving the object from ``current`` into ``nxt``
+        (rule 3; vibrating about those poses after ``stuck_s``, rule 4). Cached per
+        pair; a subclass may drive a move differently. Only the tiles of the two
+        regions are sent when several objects share the array."""
         key = (current, nxt)
         moves = self._moves.get(key)
         if moves is None:
@@ -551,12 +525,27 @@ class Controller:
             region_kind=None if rid is None else rid.kind,
             next_region=None if route is None or self.phase in TERMINAL_PHASES else route.next,
             time_in_region=0.0 if rid is None else now - self.region_since,
-            moving=self.phase in _ACTIVE,
+            moving=self.phase in ACTIVE_PHASES,
             candidate=self.candidate,
             distance_mm=self._distance,
             target=self.target,
             target_region=self.target_region,
         )
+
+    def _served(self) -> frozenset[TileIndex]:
+        """The tiles whose commands are meant for this object now: the confirmed
+        region's, and the next region's while moving into it; none before the
+        first region is confirmed or once the object has left the array."""
+        rid = self.confirmed
+        phase = self.phase
+        if rid is None or phase in (Phase.STARTING, Phase.OFF_ARRAY):
+            return frozenset()
+        tiles = set(rid.tiles)
+        if phase in (Phase.MOVING, Phase.VIBRATING) and self.route is not None:
+            nxt = self.route.next
+            if nxt is not None:
+                tiles.update(nxt.tiles)
+        return frozenset(tiles)
 
     @property
     def last_commands(self) -> CommandSet:

@@ -1,7 +1,9 @@
 """The coordinator runtime: tracker + controller + array, per tick.
 
-Modules: ``runtime`` (:class:`Coordinator`, :class:`RunOutcome`: the run loop
-and the control tick), ``lifecycle`` (setup and discovery, safe hold),
+Modules: ``array_runtime`` (:class:`ArrayRuntime`: the run loop, polls,
+sending and safe hold, whatever is controlled), ``runtime`` (:class:`Coordinator`,
+:class:`RunOutcome`: one object's control tick), ``step_events`` (a controller
+step's events), ``lifecycle`` (setup and discovery, safe hold),
 ``sending`` (:class:`Sender`: what changed, the material check, the exchange),
 ``liveness`` (dead tiles and links), ``links`` (link verdicts from
 NeighbourReports: :func:`link_verdicts`), ``events`` (:class:`EventSink`: the
@@ -10,6 +12,7 @@ one place everything that happens is emitted), ``recording``
 without moving: :func:`validate_route`, :func:`dry_run`).
 """
 
+from tilenet.coordinator.array_runtime import ArrayRuntime
 from tilenet.coordinator.dry_run import (
     DryRunReport,
     PlanReport,
@@ -35,6 +38,7 @@ from tilenet.coordinator.sending import Sender, SendReport
 __all__ = [
     "EVENTS",
     "RUN_FORMAT",
+    "ArrayRuntime",
     "Coordinator",
     "DryRunReport",
     "Event",

@@ -83,9 +83,21 @@ class EventKind(StrEnum):
     TILE_ALIVE = "tile_alive"
     LINK_DEAD = "link_dead"
     LINK_ALIVE = "link_alive"
+    # several objects (tilenet.coordinator.fleet)
+    OBJECT_ADDED = "object_added"
+    OBJECT_RETIRED = "object_retired"
+    COOPERATIVE_PLAN = "cooperative_plan"
+    ROUTE_PLANNED = "route_planned"
+    RESERVATION_WAIT = "reservation_wait"
+    RESERVATION_GRANTED = "reservation_granted"
+    RESERVATION_CONFLICT = "reservation_conflict"
+    DEADLOCK = "deadlock"
+    SERVING = "serving"
     # the end
     SAFE_HOLD = "safe_hold"
     OUTCOME = "outcome"
+    OBJECT_OUTCOME = "object_outcome"
+    FLEET_OUTCOME = "fleet_outcome"
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,6 +254,68 @@ EVENTS: Mapping[EventKind, EventSpec] = {
         {"tiles": _LINK, "reported_by": f"tiles that reported, {_TILES}"}, "error"
     ),
     EventKind.LINK_ALIVE: EventSpec({"tiles": _LINK}, "warning"),
+    EventKind.OBJECT_ADDED: EventSpec(
+        {
+            "object_kind": "cube / puck / sphere / tetrahedron / ...",
+            "start": "start (x, y) mm, or null (from the tracker)",
+            "target": "target (x, y) mm",
+            "controller": "controller name",
+            "priority": "planning priority (0 first)",
+        }
+    ),
+    EventKind.OBJECT_RETIRED: EventSpec(
+        {"reason": "delivered / fell off / left the array / ...", "phase": "its last phase"}
+    ),
+    EventKind.COOPERATIVE_PLAN: EventSpec(
+        {
+            "why": "start / arrival / deviation / deadlock / faults / retry",
+            "order": "object ids in the priority order that was planned",
+            "attempts": "priority orders tried (count)",
+            "unplanned": "{object id: why it has no path}",
+            "conflicts_resolved": "objects whose plan waits, reroutes or yields (count)",
+        }
+    ),
+    EventKind.ROUTE_PLANNED: EventSpec(
+        {
+            "path": "regions to follow, [region, ...]",
+            "steps": "plan steps to the target (moves + waits)",
+            "waits": "wait steps in the plan",
+            "resolution": "none / wait / reroute / yield (against its own shortest path)",
+            "cost_mm": "planned cost, mm (weighted moves + waits)",
+            "shortest_mm": "its own shortest path's cost, mm",
+        }
+    ),
+    EventKind.RESERVATION_WAIT: EventSpec(
+        {
+            "move": "[region, region] asked for",
+            "tiles": f"its tiles, {_TILES}",
+            "reason": "held / order / planning / turn",
+            "blockers": "object ids it waits for",
+        }
+    ),
+    EventKind.RESERVATION_GRANTED: EventSpec(
+        {"move": "[region, region]", "waited_s": "s it waited"}
+    ),
+    EventKind.RESERVATION_CONFLICT: EventSpec(
+        {"tiles": f"tiles of its region held by others, {_TILES}", "with": "their object ids"},
+        "warning",
+    ),
+    EventKind.DEADLOCK: EventSpec(
+        {
+            "objects": "the waiting cycle, object ids",
+            "yielder": "the object demoted to make way",
+            "resolution": "what its new plan does: wait / reroute / yield / none",
+        },
+        "warning",
+    ),
+    EventKind.SERVING: EventSpec(
+        {
+            "tiles": f"tiles the object's controller commands now, {_TILES}",
+            "held": f"tiles reserved for it, {_TILES}",
+        },
+        None,
+        stream=True,
+    ),
     EventKind.SAFE_HOLD: EventSpec(
         {"tiles": "tiles that acknowledged Hold (count)", "of": "tiles of the grid (count)"}
     ),
@@ -257,6 +331,36 @@ EVENTS: Mapping[EventKind, EventSpec] = {
             "commands_sent": "requests answered (count)",
             "refusals": "command sets the material policy refused (count)",
             "material": "material decisions by action (counts)",
+        },
+        stream=True,
+    ),
+    EventKind.OBJECT_OUTCOME: EventSpec(
+        {
+            "object_kind": "cube / puck / sphere / tetrahedron / ...",
+            "phase": "final phase (or the phase when the run ended)",
+            "reached": "the target was reached",
+            "time_s": "s from the object's arrival to its end",
+            "finished_s": "s from the first tick to its end, or null",
+            "path": "confirmed regions in order",
+            "reason": "text",
+            "waits": "moves it waited for (count)",
+            "waited_s": "s it spent waiting",
+        },
+        stream=True,
+    ),
+    EventKind.FLEET_OUTCOME: EventSpec(
+        {
+            "objects": "objects run (count)",
+            "reached": "objects that reached their target (count)",
+            "makespan_s": "s from the first tick to the last object reached, or null",
+            "time_s": "s from the first tick to the end",
+            "plans": "cooperative plans made (count)",
+            "conflicts_resolved": "plans' waits, reroutes and yields, summed over plans (count)",
+            "waits_resolved": "moves refused, then granted (count)",
+            "deadlocks": "waiting cycles broken (count)",
+            "reservation_conflicts": "objects found on tiles held by another (count)",
+            "ticks": "control ticks (count)",
+            "commands_sent": "requests answered (count)",
         },
         stream=True,
     ),
