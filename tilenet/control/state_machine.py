@@ -437,19 +437,23 @@ class Controller:
                 self._fire(Event.AT_TARGET, now, f"within {cfg.reach_tolerance_mm} mm")
                 return self._neutral
             return self._push(now, xy, self.target, self.confirmed, "positioning")
-        nxt = self.route.next
+        return self._moving_commands(now, self.confirmed, self.route)
+
+    def _moving_commands(self, now: float, current: RegionId, route: Route) -> CommandSet:
+        """MOVING, VIBRATING or WAITING: the move to the route's next region, once granted."""
+        nxt = route.next
         if nxt is None:  # only a stale route can get here; hold rather than guess
             return self._hold
-        if self.gate is not None and not self.gate(self.confirmed, nxt):
+        if self.gate is not None and not self.gate(current, nxt):
             if self.phase is not Phase.WAITING:
-                self._fire(Event.BLOCKED, now, f"{self.confirmed} → {nxt}")
-            return self._waiting_commands(self.confirmed)
+                self._fire(Event.BLOCKED, now, f"{current} → {nxt}")
+            return self._waiting_commands(current)
         if self.phase is Phase.WAITING:
-            self._fire(Event.GRANTED, now, f"{self.confirmed} → {nxt}")
+            self._fire(Event.GRANTED, now, f"{current} → {nxt}")
         moving_for = now - self.phase_since
-        if self.phase is Phase.MOVING and moving_for >= cfg.stuck_s:
-            self._fire(Event.STUCK, now, f"{moving_for:.2f} s moving in {self.confirmed}")
-        return self._transition_commands(self.confirmed, nxt, vibrate=self.phase is Phase.VIBRATING)
+        if self.phase is Phase.MOVING and moving_for >= self.config.stuck_s:
+            self._fire(Event.STUCK, now, f"{moving_for:.2f} s moving in {current}")
+        return self._transition_commands(current, nxt, vibrate=self.phase is Phase.VIBRATING)
 
     def _reached(self, now: float, xy: tuple[float, float], goal: tuple[float, float]) -> bool:
         d = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
