@@ -34,6 +34,7 @@ from typing import Any
 from apps.array_args import coord, grid_size
 from apps.cli import UsageError, add_command
 from apps.logs import configure_logging
+from apps.objects_args import add_object_options, several_objects
 from firmware_proto.link import LinkError, open_link
 from firmware_proto.session import HostSession, SessionError
 from tilenet.aliases import NEUTRAL_POSE
@@ -59,9 +60,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--port", required=True, help="array link: /dev/ttyACM0, a pty, sim://2x2")
     p.add_argument("--tracker", help="natnet://HOST[:PORT] or replay:FILE")
     p.add_argument("--object-id", type=int, default=1, help="rigid-body id of the object")
-    p.add_argument(
-        "--target", required=True, help="X,Y target in mm, array frame (negative: --target=-150,20)"
-    )
+    p.add_argument("--target", help="X,Y target in mm, array frame (negative: --target=-150,20)")
+    add_object_options(p)  # several objects: --object KIND#ID@X,Y->X,Y, --tasks FILE
     p.add_argument(
         "--start", help="X,Y start in mm for a dry run without a tracker (--start=-130,130)"
     )
@@ -107,6 +107,12 @@ def parse_array(text: str) -> ArrayGeometry:
 
 
 def run(args: argparse.Namespace) -> int:
+    if several_objects(args):
+        from apps.several_cmd import run_real
+
+        return run_real(args, parse_array)
+    if args.target is None:
+        raise UsageError("give --target X,Y (or --object/--tasks for several objects)")
     configure_logging(
         json_logs=args.log_json, level=logging.WARNING if args.quiet else logging.INFO
     )

@@ -33,6 +33,7 @@ from typing import Any
 from apps.array_args import add_array_option
 from apps.cli import UsageError, add_command
 from apps.logs import configure_logging
+from apps.objects_args import add_object_options, several_objects
 
 EXIT_REACHED, EXIT_NOT_REACHED = 0, 1
 
@@ -57,7 +58,7 @@ def register(sim_sub: Any) -> None:
         doc=__doc__,
     )
     add_array_option(p, default=(2, 2))
-    p.add_argument("--object", choices=OBJECTS, default="puck", help="object (puck)")
+    add_object_options(p, kinds=OBJECTS, default="puck")  # also several: KIND@X,Y->X,Y
     p.add_argument(
         "--start",
         type=point,
@@ -193,6 +194,10 @@ def _spec(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    if several_objects(args):
+        from apps.several_cmd import run_sim
+
+        return run_sim(args)
     spec = _spec(args)
     configure_logging(level=logging.WARNING if args.log else logging.CRITICAL)
     from sim.closed_loop import Progress, simulate

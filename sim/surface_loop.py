@@ -19,18 +19,20 @@ from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import numpy.typing as npt
 
-from sim.physics import SurfacePhysics
+from sim.physics import DEFAULT_OBJECT, ObjectState, SurfacePhysics
 
 __all__ = ["ClosedLoopError", "PoseSource", "SurfaceLoop"]
 
 FloatArray = npt.NDArray[np.float64]
 #: The plate poses now, (rows, cols, 3) of (δ rad, φ rad, r mm), array frame.
 PoseSource = Callable[[], FloatArray]
+#: Called at every record time with (physics time s, every object's state by id).
+RecordHook = Callable[[float, Mapping[int, ObjectState]], None]
 
 
 class ClosedLoopError(ValueError):
@@ -49,7 +51,9 @@ class SurfaceLoop:
     r mm) in the array frame — the motors' true state, not a command.
     ``pose_rate_hz``: how often poses are read and set (Hz); ``dt``: the
     physics step (s); ``record_hz``: how often the object's position is
-    appended to :attr:`trajectory` (Hz, 0: never).
+    appended to :attr:`trajectory` (Hz, 0: never) — the default object's
+    (:data:`~sim.physics.DEFAULT_OBJECT`), when there is one — and ``on_record``
+    (optional) is handed every object's state at those times (several objects).
     """
 
     def __init__(
@@ -60,6 +64,7 @@ class SurfaceLoop:
         pose_rate_hz: float = 100.0,
         dt: float = 1e-3,
         record_hz: float = 20.0,
+        on_record: RecordHook | None = None,
     ) -> None:
         if not (math.isfinite(pose_rate_hz) and pose_rate_hz > 0):
             raise ClosedLoopError("pose_rate_hz", "a rate > 0 Hz", pose_rate_hz)
@@ -72,6 +77,7 @@ class SurfaceLoop:
         self.pose_period = 1.0 / pose_rate_hz
         self.dt = float(dt)
         self.record_period = 1.0 / record_hz if record_hz > 0 else math.inf
+        self.on_record = on_record
         self._t0: float | None = None
         self._steps = 0
         self._next_record = 0.0
@@ -111,10 +117,12 @@ class SurfaceLoop:
                 self._record()
 
     def _record(self) -> None:
-        st = self.physics.object_state()
-        p = st.position
         t = self._steps * self.dt
-        self.trajectory.append((round(t, 9), float(p[0]), float(p[1]), float(p[2])))
+        if self.on_record is not None:
+            self.on_record(t, self.physics.objects())
+        if DEFAULT_OBJECT in self.physics.object_ids():
+            p = self.physics.object_state().position
+            self.trajectory.append((round(t, 9), float(p[0]), float(p[1]), float(p[2])))
         self._next_record = t + self.record_period
 
     def _set_poses(self) -> None:
@@ -131,6 +139,15 @@ class SurfaceLoop:
         ``state_fn``: a :data:`~sim.tracking.TruePose`, always visible)."""
         self.advance(asyncio.get_running_loop().time())
         p = self.physics.object_state().position
+        return (float(p[0]), float(p[1]), float(p[2]))
+
+    def true_pose_of(self, object_id: int) -> tuple[float, float, float] | None:
+        """Object ``object_id``'s true (x, y, z) mm now, or None when it is not on
+        the surface (not yet placed, or removed): a tracker then reports it lost."""
+        self.advance(asyncio.get_running_loop().time())
+        if object_id not in self.physics.object_ids():
+            return None
+        p = self.physics.object_state(object_id).position
         return (float(p[0]), float(p[1]), float(p[2]))
 
     async def run(self) -> None:

@@ -157,6 +157,19 @@ class ControllerStateError(RuntimeError):
         )
 
 
+#: Phases :meth:`Controller.follow` may restart when a route changes where it stops.
+_RESTARTABLE = frozenset(
+    {
+        Phase.REACHED,
+        Phase.POSITIONING,
+        Phase.CENTRING,
+        Phase.MOVING,
+        Phase.VIBRATING,
+        Phase.WAITING,
+    }
+)
+
+
 class Controller:
     """The state machine for one object on one array; see the module docstring.
 
@@ -282,8 +295,10 @@ class Controller:
         region) instead of the planner's shortest path. Raises
         :class:`~tilenet.planning.ImposedPathError` for a path that does not fit.
 
-        A machine that had reached its target (or found no path) starts again
-        when the path leaves the target region (the object makes way for another).
+        A machine at its target (positioning or reached) starts again when the
+        path leaves the target region (the object makes way for another); one on
+        its way that is told to stop where it is (a path of one region, the
+        target) starts positioning; one that had found no path starts again.
         """
         p = tuple(path)
         if not p or p[-1] != self.target_region:
@@ -294,7 +309,10 @@ class Controller:
         if p[0] != self.confirmed:
             raise ImposedPathError(p, f"a path from the confirmed region {self.confirmed}")
         self.route.impose(p)
-        if self.phase in (Phase.REACHED, Phase.NO_PATH) and len(p) > 1:
+        at_target = self.phase in (Phase.REACHED, Phase.POSITIONING)
+        at_end = len(p) == 1
+        if self.phase is Phase.NO_PATH or (at_target != at_end and self.phase in _RESTARTABLE):
+            # At the target but routed away (or routed to stop here): start again.
             self.no_path = None
             self._fire(Event.NEW_TARGET, now, "route imposed: " + " → ".join(map(str, p)))
             self._confirm(self.confirmed, now)
