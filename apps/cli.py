@@ -20,6 +20,7 @@ COMMANDS: tuple[str, ...] = (
     "apps.tile_cmd",
     "apps.sim_cmd",
     "apps.run_cmd",
+    "apps.sweep_cmd",
     "apps.conformance_cmd",
 )
 

@@ -4,6 +4,12 @@
     python bench/manipulation.py --quick                    # 2 starts per task, 1 seed
     python bench/manipulation.py --only cube --phi-meaning plate_tilt
     python bench/manipulation.py --physics mujoco --quick --only cube   # the [mujoco] extra
+    python bench/manipulation.py --ray auto                 # on the Ray cluster of this machine
+
+The runs are the sweep ``bench/manipulation.toml`` (:mod:`sim.sweep`, the same
+engine as ``tilenet sweep``): a local process pool (``--workers``) or Ray
+(``--ray``); one JSON line per run in ``--out``/``NAME.jsonl`` as it finishes
+(started afresh each time unless ``--resume``).
 
 Every run is a full closed loop (:func:`sim.closed_loop.simulate`): the coordinator
 talking the wire protocol to real tile agents on the simulated bus, the motor
@@ -21,7 +27,7 @@ model, the 2.5D surface physics and the ground-truth tracker, in virtual time
 * ``cube-untuned-gains``  the cube task from 2 starts with the controller's
   first, untuned centring gains (φ ≤ 0.15 rad; to show why they were changed).
 
-every run with tracker noise 0.3 mm and latency 10 ms (:data:`NOISE_MM`, :data:`LATENCY_S`), each
+every run with tracker noise 0.3 mm and latency 10 ms (``[sweep.set]`` of the file), each
 under both readings of the pose table's φ (``polar``: the wire meaning,
 the 25° entries saturate; ``plate_tilt``: halved under the mirror model).
 
@@ -45,69 +51,23 @@ measured in virtual time; wall time per run is reported alongside.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import logging
 import statistics
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sim.closed_loop import CycleKind, SimRunSpec, cycle_targets, simulate
-from sim.physics import ObjectKind
 from sim.physics.backends import PHYSICS_BACKENDS, backend_available
-from tilenet.control import CentringGains, ControllerConfig, load_controller_config
+from sim.sweep import EngineError, Job, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
 from tilenet.geometry import ArrayGeometry
-from tilenet.planning import PlanningWeights, TransitionWeights
 from tilenet.regions import RegionPartition
 
+#: The runs of this bench (tasks, starts, seeds, controller settings): a sweep file.
+SWEEP_FILE = Path(__file__).with_suffix(".toml")
 #: The tuned controller settings (centring gains), shared with ``tilenet sim run --config``.
 SIM_CONFIG_FILE = Path(__file__).resolve().parents[1] / "docs" / "sim_controller.toml"
-SIM_CONFIG = load_controller_config(SIM_CONFIG_FILE)
-SIM_GAINS = SIM_CONFIG.centring
-#: The controller's first centring gains, before the bench tuned them.
-UNTUNED = ControllerConfig(
-    centring=CentringGains(
-        phi_max_rad=0.15, ki_rad_per_mm_s=0.001, kd_rad_s_per_mm=0.002, integral_limit_mm_s=50.0
-    )
-)
-ROLLING_CONFIG = ControllerConfig(
-    centring=SIM_GAINS,
-    planning=PlanningWeights(transition=TransitionWeights(inter_tile_to_tile=5.0)),
-)
-
-#: Tracker realism for every run: OptiTrack-like noise (mm) and capture-to-host
-#: latency (s). With them the seed matters (without, runs that differ only in
-#: seed are identical: nothing else random is drawn on a fault-free bus).
-NOISE_MM, LATENCY_S = 0.3, 0.01
-
-CUBE_TARGET = (150.5, -110.5)
-TETRA_TARGET = (-155.5, 115.5)
-#: Starts for the cube (target on the south-east tile): three other tile centres,
-#: three off-centre points on those tiles, a point on the target tile, a strip.
-CUBE_STARTS: tuple[tuple[float, float], ...] = (
-    (-130.5, 130.5),
-    (130.5, 130.5),
-    (-130.5, -130.5),
-    (-155.0, 150.0),
-    (110.0, 155.0),
-    (-110.0, -150.0),
-    (115.0, -150.0),
-    (0.0, 130.5),
-)
-#: The tetrahedron's starts: the cube's turned by π (its target is on the north-west tile).
-TETRA_STARTS = tuple((-x, -y) for x, y in CUBE_STARTS)
-CUBE_4X4_TARGET = (411.5, -371.5)
-CUBE_4X4_STARTS: tuple[tuple[float, float], ...] = (
-    (-391.5, 391.5),
-    (-130.5, 130.5),
-    (130.5, -391.5),
-    (-391.5, -130.5),
-)
 TASKS = (
     "puck-cycle",
     "sphere-cycle",
@@ -121,104 +81,53 @@ TASKS = (
 MEANINGS = ("polar", "plate_tilt")
 
 
-# The cyclic tasks on the 2×2 array: (task, object, waypoints, controller,
-# timeout s, task label). Waypoints are tile centres ("tiles", the flat
-# controller) or tiles and the material between them ("material").
-CYCLE_TASKS: tuple[tuple[str, ObjectKind, CycleKind, ControllerConfig, float, str], ...] = (
-    ("puck-cycle", ObjectKind.PUCK, "tiles", SIM_CONFIG, 200.0, "tile-to-tile"),
-    ("puck-material-cycle", ObjectKind.PUCK, "material", ROLLING_CONFIG, 150.0, "material"),
-    ("sphere-tile-cycle", ObjectKind.SPHERE, "tiles", SIM_CONFIG, 200.0, "tile-to-tile"),
-    ("sphere-cycle", ObjectKind.SPHERE, "material", ROLLING_CONFIG, 150.0, "material"),
-)
+def jobs(
+    tasks: Sequence[str],
+    meanings: Sequence[str],
+    *,
+    quick: bool,
+    overrides: dict[str, Any] | None = None,
+) -> list[Job]:
+    """The bench's runs from :data:`SWEEP_FILE`: ``quick`` keeps 2 starts and 1 seed."""
+    sweep = load_sweep(SWEEP_FILE)
+    return [
+        j
+        for j in sweep.jobs(
+            only=tasks,
+            max_starts=2 if quick else None,
+            max_seeds=1 if quick else None,
+            overrides=overrides,
+        )
+        if j.params["grid"].get("phi_meaning") in meanings
+    ]
 
 
-@dataclass(frozen=True)
-class Job:
-    task: str
-    label: str
-    spec: SimRunSpec
-
-
-def jobs(tasks: Sequence[str], meanings: Sequence[str], *, quick: bool) -> list[Job]:
-    part2 = RegionPartition(ArrayGeometry(rows=2, cols=2))
-    seeds = (0,) if quick else (0, 1, 2)
-    n = 2 if quick else None
-    out: list[Job] = []
-    for meaning in meanings:
-        pm: Any = meaning
-        for task, kind, region_kind, cfg, timeout_s, label in CYCLE_TASKS:
-            if task not in tasks:
-                continue
-            targets = tuple(cycle_targets(part2, region_kind, 3))
-            for seed in seeds:
-                spec = SimRunSpec(
-                    object=kind,
-                    start=targets[-1],
-                    targets=targets,
-                    seed=seed,
-                    phi_meaning=pm,
-                    controller=cfg,
-                    timeout_s=timeout_s,
-                    task=f"{label} cycle ×3",
-                    noise_mm=NOISE_MM,
-                    latency_s=LATENCY_S,
-                )
-                out.append(Job(task, f"seed {seed}", spec))
-        for task, kind, target, starts, rows, cfg in (
-            ("cube", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS, 2, SIM_CONFIG),
-            ("tetrahedron", ObjectKind.TETRAHEDRON, TETRA_TARGET, TETRA_STARTS, 2, SIM_CONFIG),
-            ("cube-4x4", ObjectKind.CUBE, CUBE_4X4_TARGET, CUBE_4X4_STARTS, 4, SIM_CONFIG),
-            ("cube-untuned-gains", ObjectKind.CUBE, CUBE_TARGET, CUBE_STARTS[:2], 2, UNTUNED),
-        ):
-            if task not in tasks:
-                continue
-            chosen = starts[:n] if n else starts
-            for k, start in enumerate(chosen):
-                spec = SimRunSpec(
-                    rows=rows,
-                    cols=rows,
-                    object=kind,
-                    start=start,
-                    targets=(target,),
-                    seed=k,
-                    phi_meaning=pm,
-                    controller=cfg or ControllerConfig(),
-                    timeout_s=90.0 if rows == 4 else 60.0,
-                    task=f"point to ({target[0]}, {target[1]})",
-                    noise_mm=NOISE_MM,
-                    latency_s=LATENCY_S,
-                )
-                out.append(Job(task, f"from ({start[0]}, {start[1]})", spec))
-    return out
-
-
-def run_job(job: Job) -> dict[str, Any]:
-    import structlog
-
-    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
-    result = simulate(job.spec)
-    rec = result.to_dict()
-    rec.pop("events", None)
-    traj = rec.pop("trajectory")
+def result_row(record: dict[str, Any]) -> dict[str, Any]:
+    """One finished run as the bench reports it (a line of ``manipulation.json``)."""
+    params, res = record["params"], record["result"]
+    if str(params["task_label"]).startswith("point to"):
+        label = f"from ({params['start'][0]}, {params['start'][1]})"
+    else:
+        label = f"seed {params['seed']}"
     return {
-        "task": job.task,
-        "label": job.label,
-        "phi_meaning": rec["spec"]["phi_meaning"],
-        "reached": rec["reached"],
-        "legs_reached": sum(leg["reached"] for leg in rec["legs"]),
-        "legs": len(job.spec.targets),
-        "time_s": rec["time_s"],
-        "wall_s": rec["wall_s"],
-        "last_phase": rec["legs"][-1]["phase"] if rec["legs"] else None,
-        "last_reason": rec["legs"][-1]["reason"] if rec["legs"] else None,
-        "saturated": rec["saturated"],
-        "poses_taken": rec["poses_taken"],
-        "final_position": rec["final_position"],
-        "start": list(job.spec.start),
-        "targets": [list(t) for t in job.spec.targets],
-        "rows": job.spec.rows,
-        "trajectory_xy": [[row[1], row[2]] for row in traj],
-        "path": rec["path"],
+        "task": params["task"],
+        "label": label,
+        "phi_meaning": res["phi_meaning"],
+        "reached": res["reached"],
+        "legs_reached": res["legs_reached"],
+        "legs": res["legs"],
+        "time_s": res["time_s"],
+        "wall_s": res["wall_s"],
+        "last_phase": res["last_phase"],
+        "last_reason": res["last_reason"],
+        "saturated": res["saturated"],
+        "poses_taken": res["poses_taken"],
+        "final_position": res["final_position"],
+        "start": list(params["start"]),
+        "targets": [list(t) for t in params["targets"]],
+        "rows": params["array"][0],
+        "trajectory_xy": res["trajectory_xy"],
+        "path": res["path"],
     }
 
 
@@ -307,6 +216,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--phi-meaning", action="append", choices=MEANINGS, default=None)
     ap.add_argument("--quick", action="store_true", help="2 starts per task, one seed")
     ap.add_argument("--workers", type=int, default=2, help="parallel processes (2)")
+    ap.add_argument("--ray", default=None, metavar="auto|ADDRESS", help="run on a Ray cluster")
+    ap.add_argument("--resume", action="store_true", help="keep the runs already finished")
     ap.add_argument(
         "--physics",
         choices=PHYSICS_BACKENDS,
@@ -326,29 +237,41 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(
             f"physics backend {args.physics!r} is not installed: pip install 'tilenet[mujoco]'"
         )
-    todo = [
-        dataclasses.replace(
-            j,
-            spec=dataclasses.replace(j.spec, physics=args.physics, pose_rate_hz=args.pose_rate),
-        )
-        for j in jobs(args.only or TASKS, args.phi_meaning or MEANINGS, quick=args.quick)
-    ]
+    overrides = {"physics": args.physics, "pose_rate_hz": args.pose_rate}
+    todo = jobs(
+        args.only or TASKS, args.phi_meaning or MEANINGS, quick=args.quick, overrides=overrides
+    )
     name = "manipulation" if args.physics == "25d" else f"manipulation_{args.physics}"
     if args.pose_rate != 100.0:
         name += f"_{args.pose_rate:g}hz"
+    store = ResultStore(args.out / f"{name}.jsonl")
+    if not args.resume:
+        store.clear()
+    try:
+        engine: Any = RayEngine(args.ray, args.workers) if args.ray else LocalPool(args.workers)
+    except EngineError as exc:
+        ap.error(str(exc))
     t0 = time.perf_counter()
-    results: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
-        for job, res in zip(todo, pool.map(run_job, todo), strict=True):
-            results.append(res)
-            mark = "ok  " if res["reached"] else "FAIL"
-            print(
-                f"{mark} {job.task:<18} {res['phi_meaning']:<10} {job.label:<24} "
-                f"{res['time_s']:6.1f} s sim {res['wall_s']:6.1f} s wall  "
-                f"{res['last_phase']}: {res['last_reason']}",
-                flush=True,
-            )
+
+    def show(record: dict[str, Any]) -> None:
+        if record["status"] != "ok":
+            print(f"ERROR {record['name']}: {record['error']}", flush=True)
+            return
+        res = result_row(record)
+        mark = "ok  " if res["reached"] else "FAIL"
+        print(
+            f"{mark} {res['task']:<18} {res['phi_meaning']:<10} {res['label']:<24} "
+            f"{res['time_s']:6.1f} s sim {res['wall_s']:6.1f} s wall  "
+            f"{res['last_phase']}: {res['last_reason']}",
+            flush=True,
+        )
+
+    try:
+        report = run_sweep(todo, store, engine, on_record=show)
+    finally:
+        engine.close()
     total = time.perf_counter() - t0
+    results = [result_row(r) for r in report.records]
     folder = args.out / name
     folder.mkdir(parents=True, exist_ok=True)
     figs = figures(results, folder)
@@ -359,7 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(md)
     print(f"\n{len(results)} runs in {total:.0f} s wall; figures: {', '.join(map(str, figs))}")
-    return 0
+    return 1 if report.errors else 0
 
 
 if __name__ == "__main__":
