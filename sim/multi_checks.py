@@ -25,7 +25,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Overlap", "RunChecks", "check_record"]
+__all__ = ["Overlap", "RunChecks", "check_record", "trajectories"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,3 +138,21 @@ def _closest(
         if best is None or gap < best[0]:
             best = (gap, d, (a, b), float(rec["t"]))
     return best
+
+
+def trajectories(
+    records: Iterable[Mapping[str, Any]], *, every: int = 1
+) -> dict[int, list[tuple[float, float, float]]]:
+    """Every object's (t s, x mm, y mm) from the ``object_positions`` records,
+    keeping one sample in ``every``."""
+    out: dict[int, list[tuple[float, float, float]]] = {}
+    k = 0
+    for rec in records:
+        if rec.get("kind") != "object_positions":
+            continue
+        if k % every == 0:
+            t = float(rec["t"])
+            for key, p in rec["positions"].items():
+                out.setdefault(int(key), []).append((t, float(p[0]), float(p[1])))
+        k += 1
+    return out

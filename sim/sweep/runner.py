@@ -14,12 +14,14 @@ same thing, and a run gives the same outcome wherever it runs.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
 from collections.abc import Mapping
 from typing import Any
 
 from sim.closed_loop import SimRunSpec, simulate
+from sim.multi_checks import trajectories
 from sim.multi_loop import MultiRunSpec, simulate_multi
 from sim.physics import ObjectKind, object_spec
 from tilenet.control import ControllerConfig
@@ -74,6 +76,8 @@ def run_job(params: Mapping[str, Any]) -> dict[str, Any]:
     spec = build_spec(params)
     if isinstance(spec, MultiRunSpec):
         multi = simulate_multi(spec)
+        records = [json.loads(line) for line in multi.record.splitlines()]
+        paths = trajectories(records, every=4)  # 5 Hz is enough to draw them
         out: dict[str, Any] = {
             "reached": multi.outcome.all_reached,
             "objects_reached": multi.outcome.reached,
@@ -83,6 +87,9 @@ def run_job(params: Mapping[str, Any]) -> dict[str, Any]:
             "outcome": multi.outcome.to_dict(),
             "per_object": [o.to_dict() for o in multi.outcome.objects],
             "checks": multi.checks.to_dict(),
+            "trajectories": {
+                str(k): [[round(x, 1), round(y, 1)] for _, x, y in v] for k, v in paths.items()
+            },
         }
     else:
         res = simulate(spec)
