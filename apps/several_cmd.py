@@ -25,6 +25,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -182,7 +183,7 @@ def _print_objects(outcome: Any) -> None:
 def run_real(args: argparse.Namespace, parse_array: Callable[[str], Any]) -> int:
     """``tilenet run`` with several objects (``parse_array``: ``--array`` → geometry)."""
     from tilenet.control import ControllerConfig, load_controller_config
-    from tilenet.geometry import ConfigError
+    from tilenet.geometry import ArrayGeometry, ConfigError
     from tilenet.regions import RegionPartition
     from tilenet.tracking import TrackingError, load_transform
 
@@ -191,7 +192,9 @@ def run_real(args: argparse.Namespace, parse_array: Callable[[str], Any]) -> int
     )
     _refuse_single_options(args, ("target", "start"))
     try:
-        geometry = parse_array(args.array)
+        expected, geometry = parse_array(_array_text(args))
+        if geometry is None:
+            geometry = ArrayGeometry(rows=expected[0], cols=expected[1])
         config = load_controller_config(args.config) if args.config else ControllerConfig()
         transform = load_transform(args.calibration) if args.calibration else None
     except (ConfigError, TrackingError) as exc:
@@ -216,6 +219,17 @@ def run_real(args: argparse.Namespace, parse_array: Callable[[str], Any]) -> int
             raise
         print(f"tilenet run: error: {known[0]}", file=sys.stderr)
         return EXIT_UNREACHABLE
+
+
+def _array_text(args: argparse.Namespace) -> str:
+    """``--array``, or the size a ``sim://RxC`` port names: planning several objects needs
+    the array before it is contacted."""
+    if args.array is not None:
+        return str(args.array)
+    match = re.match(r"^sim://(\d+x\d+)", str(args.port))
+    if match is None:
+        raise UsageError("give --array ROWSxCOLS (or a geometry file) with several objects")
+    return match.group(1)
 
 
 def _unreachable() -> tuple[type[BaseException], ...]:
@@ -309,7 +323,10 @@ async def _run_fleet(
             contextlib.AsyncExitStack() as stack,
         ):
             client = ArrayClient(
-                session, root=args.root, root_yaw=args.root_yaw, grid=(geometry.rows, geometry.cols)
+                session,
+                root=args.root if args.root is not None else (0, 0),
+                root_yaw=args.root_yaw,
+                grid=(geometry.rows, geometry.cols),
             )
             fleet = FleetCoordinator(
                 client,

@@ -22,8 +22,9 @@ Engines: a local process pool (``--workers``, default every CPU), or Ray with
 ``--ray auto`` (the cluster this machine is in) or ``--ray ADDRESS`` — Ray is
 the optional extra ``pip install 'tilenet[ray]'``.
 
-Exit status: 0 every run finished; 1 some run raised (its error is in the
-results file); 2 a bad sweep file or argument; 3 the Ray cluster is unavailable.
+Exit status (:mod:`apps.exit_codes`): 0 every run finished; 1 some run raised
+(its error is in the results file); 2 a bad sweep file or argument; 3 the Ray
+cluster is unavailable; 130 interrupted (finished runs kept).
 """
 
 from __future__ import annotations
@@ -35,19 +36,32 @@ from pathlib import Path
 from typing import Any
 
 from apps.cli import UsageError, add_command
+from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_UNREACHABLE, epilog
 from apps.progress import progress
+from apps.values import input_file, integer, make_output_dir
 
-EXIT_OK, EXIT_ERRORS, EXIT_ENGINE = 0, 1, 3
+EXIT_ERRORS, EXIT_ENGINE = EXIT_FAILED, EXIT_UNREACHABLE
 
+DESCRIPTION = """\
+A grid of closed-loop runs (objects x starts x seeds x parameter values) from a
+sweep file, on a local process pool (default) or a Ray cluster (--ray).
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {value}")
-    return value
+Every run is a whole closed loop in virtual time, deterministic: the same run
+gives the same outcome on any engine. --out DIR (default out/sweep) gets
+NAME.jsonl, one JSON line per run as it finishes; the same command again skips
+the runs already there (--fresh starts over). At the end NAME.md (the summary
+table, also printed), NAME.png (its figure) and NAME.json (runs, skipped, wall
+time, runs per hour, engine). Progress: a bar on a terminal, plain lines
+otherwise. Ray is the optional extra: pip install 'tilenet[ray]'.
+
+Examples:
+  tilenet sweep bench/sweep.toml                     # every run, local pool
+  tilenet sweep bench/sweep.toml --workers 1 --only cube-hop
+  tilenet sweep bench/manipulation.toml --max-starts 2 --max-seeds 1
+  ray start --head --num-cpus 2 && tilenet sweep bench/sweep.toml --ray auto
+"""
+
+_COUNT = integer(1, 1_000_000)
 
 
 def register(subparsers: Any) -> None:
@@ -55,21 +69,34 @@ def register(subparsers: Any) -> None:
         subparsers,
         "sweep",
         help="a grid of closed-loop runs (local process pool, or Ray)",
-        doc=__doc__,
+        description=DESCRIPTION,
+        epilog=epilog(
+            ok="every run finished",
+            failed="some run raised (its error is in the results file)",
+            uses=(EXIT_OK, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_SIGINT),
+        ),
     )
-    p.add_argument("tasks", type=Path, metavar="TASKS.toml", help="the sweep file")
-    p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder (out/sweep)")
-    p.add_argument("--workers", type=_positive, default=None, help="runs at once (every CPU)")
+    p.add_argument("tasks", type=input_file, metavar="TASKS.toml", help="the sweep file")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/sweep"), metavar="DIR", help="output folder"
+    )
+    p.add_argument(
+        "--workers", type=_COUNT, default=None, metavar="N", help="runs at once (every CPU)"
+    )
     p.add_argument(
         "--ray",
         default=None,
         metavar="auto|ADDRESS",
-        help="run on a Ray cluster: auto (this machine's) or its address",
+        help="run on a Ray cluster: auto (this machine's) or its address (127.0.0.1:6379)",
     )
     p.add_argument("--only", action="append", default=[], metavar="TASK", help="only this task")
-    p.add_argument("--max-starts", type=_positive, default=None, help="first N starts per task")
-    p.add_argument("--max-seeds", type=_positive, default=None, help="first N seeds per task")
-    p.add_argument("--limit", type=_positive, default=None, help="only the first N runs")
+    p.add_argument(
+        "--max-starts", type=_COUNT, default=None, metavar="N", help="first N starts per task"
+    )
+    p.add_argument(
+        "--max-seeds", type=_COUNT, default=None, metavar="N", help="first N seeds per task"
+    )
+    p.add_argument("--limit", type=_COUNT, default=None, metavar="N", help="the first N runs")
     p.add_argument("--fresh", action="store_true", help="forget earlier results and start over")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
@@ -87,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         names = ", ".join(t.name for t in sweep.tasks)
         raise UsageError(f"--only: no task {unknown[0]!r} in {args.tasks}: expected one of {names}")
+    make_output_dir(args.out, "--out")
     jobs = sweep.jobs(only=args.only, max_starts=args.max_starts, max_seeds=args.max_seeds)
     jobs = jobs[: args.limit] if args.limit else jobs
     store = ResultStore(args.out / f"{sweep.name}.jsonl")
@@ -115,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
             "(run the same command to go on)",
             file=sys.stderr,
         )
-        return 130
+        return EXIT_SIGINT
     finally:
         engine.close()
     return _finish(args, sweep, report, store)

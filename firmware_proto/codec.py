@@ -16,6 +16,7 @@ cobs → truncated → crc → bad_version → unknown_type → bad_schema → b
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 import zlib
 from collections.abc import Callable
@@ -39,8 +40,10 @@ from firmware_proto.errors import (
     UnknownType,
     VersionMismatch,
 )
-from firmware_proto.header import HEADER, HEADER_SIZE, PROTOCOL_VERSION, Header
-from firmware_proto.messages import CATALOGUE, SCHEMA_TAGS, Body, Message, trusted_message
+from firmware_proto.header import HEADER, HEADER_SIZE, HOPS_OFFSET, PROTOCOL_VERSION, Header
+from firmware_proto.messages import CATALOGUE, SCHEMA_TAGS, Body, Message
+from firmware_proto.messages.builders import slot_setter
+from firmware_proto.messages.envelope import FLAGS_BY_BYTE
 
 __all__ = [
     "CRC_CHECK_VALUE",
@@ -52,6 +55,7 @@ __all__ = [
     "encode",
     "encode_frame",
     "pack_body",
+    "with_hops",
 ]
 
 CRC_SIZE: int = 4
@@ -85,6 +89,22 @@ _header_unpack_from = HEADER.unpack_from
 _BODIES: dict[int, tuple[int, int, Callable[[Any], Body], type[Body]]] = {
     t: (SCHEMA_TAGS[t], len(cls.FIELDS), cls._FROM_WIRE, cls) for t, cls in CATALOGUE.items()
 }
+
+
+# A decoded Message is built without re-checking header fields the struct unpack
+# bounded already, storing through the slot descriptors (see
+# messages.builders.compile_builders): once per received frame.
+_new = object.__new__
+(
+    _set_body,
+    _set_seq,
+    _set_src,
+    _set_dst,
+    _set_flags,
+    _set_hops,
+    _set_hop_limit,
+    _set_frame_len,
+) = (slot_setter(Message, f.name) for f in dataclasses.fields(Message))
 
 
 def pack_body(body: Body) -> bytes:
@@ -131,8 +151,45 @@ def encode(message: Message) -> bytes:
     return enc + _DELIM
 
 
+def with_hops(frame: bytes, hops: int) -> bytes:
+    """``frame`` re-encoded with its header's ``hops`` set to ``hops`` (CRC recomputed).
+
+    The one alteration a forwarder makes (docs/protocol.md §9.3), done on the
+    bytes so it works for frames this catalogue cannot decode (another version,
+    an unknown type or schema: the header layout is common to every version).
+    ``frame`` is one whole encoded frame, trailing 0x00 included; so is the result.
+
+    The frame must be intact: a CRC that does not match raises :class:`CrcError`
+    (recomputing it would turn noise into a valid frame), a bad COBS block
+    :class:`CobsError`, a frame shorter than MIN_DECODED_BYTES
+    :class:`TruncatedError`. ``hops`` outside 0..255, or a frame not ending in
+    exactly one delimiter, raise ValueError.
+    """
+    if type(hops) is not int or not 0 <= hops <= 0xFF:
+        raise ValueError(f"hops must be an int in 0..255, got {hops!r}")
+    if len(frame) < 2 or frame[-1] != DELIMITER:
+        raise ValueError(f"expected one whole frame ending in 0x00, got {frame[-8:].hex()}")
+    block = frame[:-1]
+    raw = cobs_decode_buffer(block)
+    n = len(raw)
+    if n < MIN_DECODED_BYTES:
+        raise TruncatedError(n, MIN_DECODED_BYTES, block)
+    if _crc32(raw) != _CRC_RESIDUE:
+        (got,) = _CRC.unpack_from(raw, n - CRC_SIZE)
+        raise CrcError(_crc32(memoryview(raw)[:-CRC_SIZE]), got, block)
+    if raw[HOPS_OFFSET] == hops:
+        return bytes(frame)
+    raw[HOPS_OFFSET] = hops
+    del raw[-CRC_SIZE:]
+    raw += _CRC.pack(_crc32(raw))
+    return cobs_encode(bytes(raw)) + _DELIM
+
+
 def decode_frame(frame: bytes) -> Message | ProtocolError:
-    """Decode one COBS block (delimiter stripped). Never raises on bad input."""
+    """Decode one COBS block (delimiter stripped). Never raises on bad input.
+
+    The message's ``frame_len`` is ``len(frame) + 1`` (the delimiter counted).
+    """
     try:
         raw = cobs_decode_buffer(frame)
     except CobsError as e:
@@ -168,7 +225,16 @@ def decode_frame(frame: bytes) -> Message | ProtocolError:
         body = from_wire(items)
     except MessageValueError as e:
         return BadBody(Header.unpack(raw), str(e), frame)
-    return trusted_message(body, seq, src, dst, flags, hops, hop_limit)
+    message = _new(Message)
+    _set_body(message, body)
+    _set_seq(message, seq)
+    _set_src(message, src)
+    _set_dst(message, dst)
+    _set_flags(message, FLAGS_BY_BYTE[flags])
+    _set_hops(message, hops)
+    _set_hop_limit(message, hop_limit)
+    _set_frame_len(message, len(frame) + 1)
+    return message
 
 
 class Decoder:
@@ -211,58 +277,70 @@ class Decoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Message | ProtocolError]:
         """Consume ``data``; return the messages and protocol errors it completed, in order."""
         data = bytes(data)
-        buf = self._buf
-        counters = self.counters
         n = len(data)
-        if not buf and not self._skipping and 1 < n <= MAX_ENCODED_BYTES + 1:
-            # Fast path for the usual Link.receive chunk: exactly one whole frame.
-            k = data.find(DELIMITER)
-            if k == n - 1:
-                result = decode_frame(data[:k])
-                if isinstance(result, Message):
-                    counters["frames"] += 1
-                else:
-                    counters[result.kind] += 1
-                return [result]
-        out: list[Message | ProtocolError] = []
-        start = 0
-        while start < n:
-            k = data.find(DELIMITER, start)
-            if k < 0:
-                if not self._skipping:
-                    if len(buf) + (n - start) > MAX_ENCODED_BYTES:
-                        err = FrameTooLongError(
-                            len(buf) + n - start, MAX_ENCODED_BYTES, bytes(buf[:64])
-                        )
-                        counters[err.kind] += 1
-                        out.append(err)
-                        buf.clear()
-                        self._skipping = True
-                    else:
-                        buf += data[start:]
-                break
-            if self._skipping:
-                self._skipping = False
-                start = k + 1
-                continue
-            if buf:
-                buf += data[start:k]
-                frame = bytes(buf)
-                buf.clear()
-            else:
-                frame = data[start:k]
-            start = k + 1
-            if not frame:
-                continue
-            if len(frame) > MAX_ENCODED_BYTES:
-                err = FrameTooLongError(len(frame), MAX_ENCODED_BYTES, frame[:64])
-                counters[err.kind] += 1
-                out.append(err)
-                continue
-            result = decode_frame(frame)
+        # Fast path for the usual Link.receive chunk: exactly one whole frame.
+        one_frame = 1 < n <= MAX_ENCODED_BYTES + 1 and data.find(DELIMITER) == n - 1
+        if one_frame and not self._buf and not self._skipping:
+            result = decode_frame(data[:-1])
+            counters = self.counters
             if isinstance(result, Message):
                 counters["frames"] += 1
             else:
                 counters[result.kind] += 1
-            out.append(result)
+            return [result]
+        return self._feed_stream(data)
+
+    def _feed_stream(self, data: bytes) -> list[Message | ProtocolError]:
+        # The general path: any number of frames, partial ones buffered across calls.
+        out: list[Message | ProtocolError] = []
+        start, n = 0, len(data)
+        while start < n:
+            k = data.find(DELIMITER, start)
+            if k < 0:
+                self._hold(data[start:], out)
+                break
+            frame = self._complete(data, start, k)
+            start = k + 1
+            if frame:
+                out.append(self._decode(frame))
         return out
+
+    def _hold(self, tail: bytes, out: list[Message | ProtocolError]) -> None:
+        # Bytes with no delimiter yet: keep them, or report the run as too long.
+        if self._skipping:
+            return
+        buf = self._buf
+        if len(buf) + len(tail) > MAX_ENCODED_BYTES:
+            err = FrameTooLongError(len(buf) + len(tail), MAX_ENCODED_BYTES, bytes(buf[:64]))
+            self.counters[err.kind] += 1
+            out.append(err)
+            buf.clear()
+            self._skipping = True
+        else:
+            buf += tail
+
+    def _complete(self, data: bytes, start: int, end: int) -> bytes | None:
+        # The frame a delimiter at data[end] completes; None while skipping a long run.
+        if self._skipping:
+            self._skipping = False
+            return None
+        buf = self._buf
+        if not buf:
+            return data[start:end]
+        buf += data[start:end]
+        frame = bytes(buf)
+        buf.clear()
+        return frame
+
+    def _decode(self, frame: bytes) -> Message | ProtocolError:
+        if len(frame) > MAX_ENCODED_BYTES:
+            result: Message | ProtocolError = FrameTooLongError(
+                len(frame), MAX_ENCODED_BYTES, frame[:64]
+            )
+        else:
+            result = decode_frame(frame)
+        if isinstance(result, Message):
+            self.counters["frames"] += 1
+        else:
+            self.counters[result.kind] += 1
+        return result

@@ -24,6 +24,7 @@ from typing import Any
 from firmware_proto import messages as m
 from firmware_proto.addresses import LOCAL, UNASSIGNED, tile_address
 from firmware_proto.conformance.topology import Topology, manhattan
+from firmware_proto.contract import requests
 from firmware_proto.enums import Capability, ConfigKey, NackCode
 from firmware_proto.header import Flags
 from firmware_proto.link.base import Link
@@ -134,7 +135,6 @@ class Endpoint:
         self._config: dict[tuple[int, ConfigKey], float] = {}
         self._dirty: set[int] = set()
         self._disabled: list[tuple[int, int]] = []
-        self._reenumerate = False
         #: Tiles that sent the host an unsolicited NeighbourReport during setup.
         self.setup_reporters: set[int] = set()
 
@@ -197,10 +197,6 @@ class Endpoint:
         if (tile, port) not in self._disabled:
             self._disabled.append((tile, port))
         self._dirty.add(tile)
-
-    def needs_enumeration(self) -> None:
-        """Re-enumerate and re-discover after the case (the case changed identities)."""
-        self._reenumerate = True
 
     # -- waiting ----------------------------------------------------------------------------
     async def quiet(self, seconds: float | None = None) -> None:
@@ -336,10 +332,6 @@ class Endpoint:
                     raise
         for tile, port in disabled:
             await self._wait_link_up(tile, port)
-        if self._reenumerate:
-            self._reenumerate = False
-            await self.enumerate()
-            await self.discover()
         dirty, self._dirty = sorted(self._dirty), set()
         for tile in dirty:
             await session.command(m.Resume(), dst=tile)
@@ -356,18 +348,11 @@ class Endpoint:
 #: Nack codes a forwarder on the way (not the destination) sends.
 _FORWARDER_CODES = frozenset({NackCode.NO_ROUTE, NackCode.HOP_LIMIT})
 
+#: Requests after which a tile must be restored: the motion commands (their
+#: CONTRACT) and the stops and latches and the watchdog's arming Heartbeat.
 _MOTION_TYPES = frozenset(
-    {
-        m.SetPose.TYPE,
-        m.SetJointAngles.TYPE,
-        m.Hold.TYPE,
-        m.Vibrate.TYPE,
-        m.StagePose.TYPE,
-        m.Commit.TYPE,
-        m.Stop.TYPE,
-        m.EmergencyStop.TYPE,
-        m.Heartbeat.TYPE,
-    }
+    {cls.TYPE for cls in requests() if cls.CONTRACT.motion}
+    | {m.Hold.TYPE, m.Stop.TYPE, m.EmergencyStop.TYPE, m.Heartbeat.TYPE}
 )
 
 
