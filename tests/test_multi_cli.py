@@ -131,3 +131,75 @@ def test_two_objects_in_the_closed_loop_through_the_cli(
     assert {ln["object"] for ln in phases} == {1, 2}
     assert any(ln.get("event") == "cooperative_plan" for ln in lines)
     assert (out / "trajectories.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+#: Two cubes swapping tiles along the top row of the 2x2: head-on on the direct route.
+SWAP = ("cube@-130.5,130.5->130.5,130.5", "cube@130.5,130.5->-130.5,130.5")
+
+
+@pytest.mark.parametrize("broken", [False, True], ids=["coordinated", "reservations-broken"])
+def test_a_reservation_failure_shows_as_a_collision(
+    broken: bool,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Two objects swapping places head-on. Coordinated, one goes round by the
+    other row: no contact, no tile held by both. With the coordination broken —
+    each object planned alone (its shortest route, blind to the other) and every
+    move granted whoever holds the tiles — they meet in the strip, and the record
+    shows it as tiles held by both and as object–object contacts (the physics'
+    contact model), never as two objects passing through each other."""
+    import tilenet.coordinator.fleet as fleet
+    from tilenet.control.commands import compose
+    from tilenet.cooperative import Agent, CooperativePlan, plan_cooperative
+    from tilenet.coordinator.reservations import Decision, Reservations
+
+    def each_alone(agents: list[Agent], **_: object) -> CooperativePlan:
+        paths = {a.object_id: plan_cooperative([a]).paths[a.object_id] for a in agents}
+        return CooperativePlan(paths, tuple(paths), 1)
+
+    def grant_everything(
+        self: Reservations, obj: int, current: object, nxt: object, tiles: frozenset[object]
+    ) -> Decision:
+        return Decision(True, tiles)  # type: ignore[arg-type]
+
+    def first_wins(
+        shape: tuple[int, int], parts: list[tuple[object, object]], **kw: object
+    ) -> object:
+        # compose refuses a tile given twice; without reservations, the first object's wins.
+        claimed: set[object] = set()
+        kept = []
+        for cmds, tiles in parts:
+            mine = [t for t in tiles if t not in claimed]  # type: ignore[attr-defined]
+            claimed.update(mine)
+            kept.append((cmds, mine))
+        return compose(shape, kept, **kw)  # type: ignore[arg-type]
+
+    if broken:
+        monkeypatch.setattr(fleet, "compose", first_wins)
+        monkeypatch.setattr(fleet, "plan_cooperative", each_alone)
+        monkeypatch.setattr(Reservations, "_decide", grant_everything)
+    out = tmp_path / "sim"
+    argv = ["sim", "run", "--array", "2x2", "--object", SWAP[0], "--object", SWAP[1]]
+    rc = main([*argv, "--timeout", "40", "--seed", "1", "--json", "--out", str(out), "--no-figure"])
+    captured = capsys.readouterr()
+    assert rc in (0, 1), captured.err
+    printed = json.loads(captured.out)
+    lines = [json.loads(line) for line in (out / "run.jsonl").read_text().splitlines()]
+    radii = {1: object_spec("cube").contact_radius, 2: object_spec("cube").contact_radius}
+    checks = check_record(lines, radii)
+    assert checks.contacts == printed["checks"]["contacts"]
+    assert checks.min_centre_mm is not None
+    # Touching means the bounding circles met, never that the centres crossed.
+    assert checks.min_centre_mm >= 2 * object_spec("cube").contact_radius - 5.0
+    if not broken:
+        assert printed["outcome"]["reached"] == 2
+        assert checks.contacts == 0
+        assert checks.to_dict()["held_overlaps"] == 0
+        assert checks.min_gap_mm is not None
+        assert checks.min_gap_mm > 0
+        return
+    assert checks.contacts >= 1
+    assert checks.to_dict()["held_overlaps"] >= 1  # both objects held a tile at once
+    assert any(ln["kind"] == "object_contact" for ln in lines)
