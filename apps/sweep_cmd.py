@@ -36,8 +36,16 @@ from pathlib import Path
 from typing import Any
 
 from apps.cli import UsageError, add_command
-from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_SIGINT, EXIT_UNREACHABLE, epilog
+from apps.exit_codes import (
+    EXIT_FAILED,
+    EXIT_OK,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    EXIT_UNREACHABLE,
+    epilog,
+)
 from apps.progress import progress
+from apps.runner import sigterm_as_interrupt
 from apps.values import input_file, integer, make_output_dir
 
 EXIT_ERRORS, EXIT_ENGINE = EXIT_FAILED, EXIT_UNREACHABLE
@@ -73,7 +81,7 @@ def register(subparsers: Any) -> None:
         epilog=epilog(
             ok="every run finished",
             failed="some run raised (its error is in the results file)",
-            uses=(EXIT_OK, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_SIGINT),
+            uses=(EXIT_OK, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_SIGINT, EXIT_SIGTERM),
         ),
     )
     p.add_argument("tasks", type=input_file, metavar="TASKS.toml", help="the sweep file")
@@ -128,22 +136,25 @@ def run(args: argparse.Namespace) -> int:
     done = len({j.key for j in jobs} & set(store.finished()))
     if done:
         print(f"{done} of {len(jobs)} runs already in {store.path}: skipped", file=sys.stderr)
+    signals: list[int] = []
     try:
-        report = run_sweep(
-            jobs,
-            store,
-            engine,
-            progress=lambda it, total, label: progress(
-                it, total, f"{sweep.name} ({label})", enabled=not args.json
-            ),
-        )
+        with sigterm_as_interrupt() as signals:
+            report = run_sweep(
+                jobs,
+                store,
+                engine,
+                progress=lambda it, total, label: progress(
+                    it, total, f"{sweep.name} ({label})", enabled=not args.json
+                ),
+            )
     except KeyboardInterrupt:
+        how = "SIGTERM" if signals else "SIGINT"
         print(
-            f"tilenet sweep: interrupted; finished runs are kept in {store.path} "
+            f"tilenet sweep: stopped ({how}); finished runs are kept in {store.path} "
             "(run the same command to go on)",
             file=sys.stderr,
         )
-        return EXIT_SIGINT
+        return EXIT_SIGTERM if signals else EXIT_SIGINT
     finally:
         engine.close()
     return _finish(args, sweep, report, store)

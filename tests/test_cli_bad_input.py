@@ -69,6 +69,12 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "calibration_bad": "{not json",
         "quick_tracker": "[runtime]\nfirst_sample_s = 0.5\n",
         "track": "not a recording\n",
+        "sweep_no_task": '[sweep]\nname = "x"\n',
+        "sweep_kind": '[sweep]\nname = "x"\n[[task]]\nname = "t"\nobject = "brick"\n'
+        "target = [0, 0]\nstarts = [[0, 0]]\n",
+        "sweep_off": '[sweep]\nname = "x"\n[[task]]\nname = "t"\nobject = "cube"\n'
+        "target = [0, 0]\nstarts = [[900, 0]]\n",
+        "tasks_no_target": '[[object]]\nkind = "cube"\nstart = [-130.5, 130.5]\n',
     }
     out: dict[str, Path] = {}
     for name, text in made.items():
@@ -189,6 +195,34 @@ def _cases(f: dict[str, Path]) -> Iterator[tuple[list[str], int, str]]:
     )
     yield [*dry, "--object-id", "-1"], u, "--object-id"
     yield ["run", "--port", MISSING_PORT, *r[3:], "--start", "0,0", "--dry-run"], 3, "cannot open"
+    # ---- several objects: --object / --tasks (sim run and run)
+    obj = "cube@-130.5,130.5->130.5,-130.5"
+    yield ["sim", "run", "--object", "cube@1,2->3"], u, "--object: expected KIND[#ID][@X,Y]->X,Y"
+    yield ["sim", "run", "--object", "cube#x@0,0->1,1"], u, "--object: expected KIND"
+    yield ["sim", "run", "--object", "brick@0,0->1,1"], u, "kind: expected one of cube"
+    yield ["sim", "run", "--object", "brick"], u, "--object: invalid choice: 'brick'"
+    yield ["sim", "run", "--object", "cube@-130.5,130.5->900,0"], u, "off the array"
+    yield ["sim", "run", "--object", obj, "--target", "0,0"], u, "--target is for one object"
+    yield ["sim", "run", "--object", obj, "--object", obj], u, "share tile(s)"
+    yield ["sim", "run", "--tasks", bad], u, "--tasks: invalid configuration"
+    yield ["sim", "run", "--tasks", str(f["tasks_no_target"])], u, "target: Field required"
+    yield ["sim", "run", "--tasks", str(f["dir"] / "none.toml")], u, "file not found"
+    off = "cube@-130.5,130.5->900,0"
+    yield ["run", "--port", "sim://2x2", "--object", off, "--dry-run"], u, "off the array"
+    yield ["run", "--port", MISSING_PORT, "--object", obj], u, "give --array ROWSxCOLS"
+    yield ["run", "--port", "sim://2x2", "--tasks", bad, "--dry-run"], u, "not valid TOML"
+    # ---- sweep (refused before any run)
+    sw = str(REPO / "bench" / "sweep.toml")
+    yield ["sweep", str(f["dir"] / "none.toml")], u, "TASKS.toml: file not found"
+    yield ["sweep", bad], u, "not valid TOML"
+    yield ["sweep", unknown], u, "no_such_setting"
+    yield ["sweep", str(f["sweep_no_task"])], u, "expected at least one [[task]] table"
+    yield ["sweep", str(f["sweep_kind"])], u, "object: Input should be 'cube'"
+    yield ["sweep", str(f["sweep_off"])], u, "run t/"
+    yield ["sweep", sw, "--only", "nosuch"], u, "--only: no task 'nosuch'"
+    yield ["sweep", sw, "--workers", "0"], u, "--workers"
+    yield ["sweep", sw, "--out", "/dev/null/x"], u, "--out /dev/null/x: cannot create the folder"
+    yield ["sweep"], u, "TASKS.toml"
     # ---- calibrate
     c = ["calibrate", "--out", str(f["dir"] / "c.json")]
     yield ["calibrate"], u, "one of the arguments --tracker --points is required"
@@ -234,6 +268,10 @@ def _ids() -> list[str]:
             "calibration_bad",
             "quick_tracker",
             "track",
+            "sweep_no_task",
+            "sweep_kind",
+            "sweep_off",
+            "tasks_no_target",
             "a_file",
         )
     }

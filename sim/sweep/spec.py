@@ -165,7 +165,7 @@ class SweepTask(_Params):
     name: str = Field(pattern=r"^[\w.-]+$")
     label: str | None = None
     array: str = Field("2x2", pattern=r"^\d+[xX]\d+$")
-    object: str | None = None
+    object: Literal["cube", "puck", "sphere", "tetrahedron"] | None = None
     start: Point | None = None
     starts: tuple[Point, ...] | None = None
     target: Point | None = None
@@ -414,10 +414,14 @@ def load_sweep(path: str | Path) -> Sweep:
     sweep = Sweep(header, tuple(tasks), source)
     try:
         jobs = sweep.jobs()
-        for job in jobs:
-            check_params(job.params)
     except (ValueError, ValidationError) as exc:
         raise ConfigError(str(source), [str(exc).splitlines()[0]]) from None
+    for job in jobs:
+        try:
+            check_params(job.params)
+        except (ValueError, ValidationError) as exc:
+            first = str(exc).splitlines()[0]
+            raise ConfigError(str(source), [f"run {job.name}: {first}"]) from None
     return sweep
 
 
