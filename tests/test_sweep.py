@@ -267,8 +267,8 @@ def test_without_ray_the_engine_says_how_to_get_it(monkeypatch: pytest.MonkeyPat
     ("extra", "message"),
     [
         (["--only", "nope"], "no task 'nope'"),
-        (["--workers", "0"], "whole number ≥ 1"),
-        (["--limit", "x"], "whole number ≥ 1"),
+        (["--workers", "0"], "--workers: must be a whole number in [1, "),
+        (["--limit", "x"], "--limit: must be a whole number in [1, "),
     ],
 )
 def test_sweep_usage_errors_are_one_line_exit_2(
