@@ -17,7 +17,7 @@ virtual time.
 * ``scaling``: the same first 24 runs, fresh, with ``--workers 1`` and then
   ``--workers 2``; runs per hour of each and their ratio.
 * ``local``: every run with ``--workers 2``; the first invocation is
-  interrupted (SIGINT, Ctrl-C) once ``--stop-after`` runs are in the results
+  interrupted (SIGTERM, handled as Ctrl-C) once ``--stop-after`` runs are in the results
   file, the second (the same command) must report those as skipped and run the
   rest. Runs per hour over both invocations.
 * ``ray``: the first 40 runs with ``--ray ADDRESS`` (start the cluster first:
@@ -95,12 +95,15 @@ def scaling(root: Path, runs: int) -> dict[str, Any]:
     return step
 
 
-def local(root: Path, stop_after: int) -> dict[str, Any]:
-    """Every run on 2 workers, interrupted once after ``stop_after`` results, then resumed."""
+def local(root: Path, stop_after: int, runs: int | None) -> dict[str, Any]:
+    """Every run (or the first ``runs``) on 2 workers, interrupted once after
+    ``stop_after`` results, then resumed."""
     out = root / "local"
     _fresh(out)
     step: dict[str, Any] = {"load_start": _load()}
     cmd = [sys.executable, "-m", "apps.cli", "sweep", str(SWEEP), "--out", str(out)]
+    if runs is not None:
+        cmd += ["--limit", str(runs)]
     t0 = time.perf_counter()
     first = subprocess.Popen(
         [*cmd, "--workers", "2", "--json"],
@@ -110,7 +113,9 @@ def local(root: Path, stop_after: int) -> dict[str, Any]:
     )
     while first.poll() is None and len(_results(out)) < stop_after:
         time.sleep(0.5)
-    first.send_signal(signal.SIGINT)  # Ctrl-C: the runs in flight finish, the rest wait
+    # SIGTERM, handled as Ctrl-C (the runs in flight finish, the rest wait); not SIGINT,
+    # which a background job of a non-interactive shell inherits as ignored.
+    first.send_signal(signal.SIGTERM)
     _, err = first.communicate()
     step["first"] = {
         "exit": first.returncode,
@@ -118,7 +123,7 @@ def local(root: Path, stop_after: int) -> dict[str, Any]:
         "finished": len(_results(out)),
         "stderr": err.strip().splitlines()[-1:] if err.strip() else [],
     }
-    second = _sweep(out, "--workers", "2")
+    second = _sweep(out, "--workers", "2", *(["--limit", str(runs)] if runs else []))
     step["second"] = {
         k: second[k] for k in ("total", "skipped", "ran", "errors", "wall_s", "runs_per_hour")
     }
@@ -194,7 +199,7 @@ def report(root: Path) -> str:
         lines.append(
             f"| local pool, 2 workers, all | {lo['runs']} | "
             f"{lo['first']['wall_s'] + s['wall_s']:.0f} | {lo['runs_per_hour']:.0f} "
-            f"| {lo['load_start']:.1f}–{lo['load_end']:.1f} | stopped by SIGINT after "
+            f"| {lo['load_start']:.1f}–{lo['load_end']:.1f} | stopped by SIGTERM after "
             f"{lo['first']['finished']} runs (exit {lo['first']['exit']}); restart skipped "
             f"{s['skipped']}, ran {s['ran']} |"
         )
@@ -216,14 +221,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("step", choices=("scaling", "local", "ray", "report"))
     ap.add_argument("--out", type=Path, default=Path("out/bench/sweep"))
     ap.add_argument("--address", default="auto", help="the Ray cluster (ray step)")
-    ap.add_argument("--runs", type=int, default=None, help="runs (scaling 24, ray 40)")
+    ap.add_argument("--runs", type=int, default=None, help="runs (scaling 24, local 210, ray 40)")
     ap.add_argument("--stop-after", type=int, default=40, help="local: interrupt after N runs")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.step == "scaling":
         data = scaling(args.out, args.runs or 24)
     elif args.step == "local":
-        data = local(args.out, args.stop_after)
+        data = local(args.out, args.stop_after, args.runs)
     elif args.step == "ray":
         data = ray(args.out, args.address, args.runs or 40)
     else:
