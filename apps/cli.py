@@ -32,6 +32,7 @@ COMMANDS: tuple[str, ...] = (
     "apps.sim_cmd",
     "apps.run_cmd",
     "apps.calibrate_cmd",
+    "apps.sweep_cmd",
     "apps.conformance_cmd",
     "apps.view_cmd",
 )

@@ -34,6 +34,7 @@ from apps.exit_codes import (
     epilog,
 )
 from apps.logs import configure_logging
+from apps.objects_args import add_object_options, several_objects
 from apps.runner import note_on_interrupt, run_async
 from apps.values import input_file, integer, number, output_file, point
 from apps.view_args import LiveView, add_view_options, open_view
@@ -100,9 +101,8 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="rigid-body id of the object (1)",
     )
-    p.add_argument(
-        "--target", required=True, type=point, metavar="X,Y", help="target, mm, array frame"
-    )
+    p.add_argument("--target", type=point, metavar="X,Y", help="target, mm, array frame")
+    add_object_options(p)  # several objects: --object KIND#ID@X,Y->X,Y, --tasks FILE
     p.add_argument(
         "--start", type=point, metavar="X,Y", help="start, mm, for a dry run without a tracker"
     )
@@ -222,6 +222,12 @@ def _controller(
 
 
 def run(args: argparse.Namespace) -> int:
+    if several_objects(args):
+        from apps.several_cmd import run_real
+
+        return run_real(args, parse_array)
+    if args.target is None:
+        raise UsageError("give --target X,Y (or --object/--tasks for several objects)")
     plan = _prepare(args)
     configure_logging(
         json_logs=args.log_json, level=logging.WARNING if args.quiet else logging.INFO
