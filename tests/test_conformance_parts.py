@@ -57,6 +57,19 @@ REQUIRED = {
     "forwarding.broadcast",
     "forwarding.link_cut",
     "state.stream",
+    # added for issue 9: the spec-and-suite fixes, Identify, and motor faults
+    "messages.identify",
+    "messages.bad_body",
+    "messages.canonical_encoding",
+    "states.hold",
+    "motion.vibrate",
+    "motion.strain_limit",
+    "config.ranges",
+    "calibration.store",
+    "forwarding.hop_limit",
+    "forwarding.no_route",
+    "faults.stall",
+    "faults.encoder",
 }
 
 
@@ -73,6 +86,8 @@ def test_every_required_case_exists_once_with_a_clause_and_bound() -> None:
         "forwarding.farthest",
         "forwarding.broadcast",
         "forwarding.link_cut",
+        "forwarding.hop_limit",
+        "motion.strain_limit",
     }
     assert ids[-1] == "states.heartbeat_loss"  # runs last (see cases/__init__.py)
 
@@ -83,6 +98,8 @@ def test_select_cases_by_glob_and_substring() -> None:
         "forwarding.farthest",
         "forwarding.broadcast",
         "forwarding.link_cut",
+        "forwarding.hop_limit",
+        "forwarding.no_route",
     }
     assert select_cases(["no-such-case"]) == []
 

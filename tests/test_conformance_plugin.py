@@ -70,7 +70,7 @@ def test_plugin_runs_the_cases_against_sim(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
     assert "tile conformance: sim://1x1 in virtual time" in done.stdout
     assert "tile-conformance::framing.bad_crc PASSED" in done.stdout
-    assert "5 passed, 3 skipped, 16 deselected" in done.stdout
+    assert "6 passed, 4 skipped, 26 deselected" in done.stdout
 
 
 def test_plugin_reports_a_failing_case_with_its_clause(tmp_path: Path) -> None:
