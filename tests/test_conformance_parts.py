@@ -59,6 +59,7 @@ REQUIRED = {
     "state.stream",
     # added for issue 9: the spec-and-suite fixes, Identify, and motor faults
     "messages.identify",
+    # issue 9: every area the independent implementation found untested
     "messages.bad_body",
     "messages.canonical_encoding",
     "states.hold",
@@ -70,6 +71,7 @@ REQUIRED = {
     "forwarding.no_route",
     "faults.stall",
     "faults.encoder",
+    "forwarding.look_ahead",
 }
 
 
@@ -87,6 +89,7 @@ def test_every_required_case_exists_once_with_a_clause_and_bound() -> None:
         "forwarding.broadcast",
         "forwarding.link_cut",
         "forwarding.hop_limit",
+        "forwarding.look_ahead",
         "motion.strain_limit",
     }
     assert ids[-1] == "states.heartbeat_loss"  # runs last (see cases/__init__.py)
@@ -100,6 +103,7 @@ def test_select_cases_by_glob_and_substring() -> None:
         "forwarding.link_cut",
         "forwarding.hop_limit",
         "forwarding.no_route",
+        "forwarding.look_ahead",
     }
     assert select_cases(["no-such-case"]) == []
 
