@@ -58,7 +58,7 @@ from numpy.typing import NDArray
 
 from firmware_proto.addresses import Port, port_of_direction
 from firmware_proto.constants import DEFAULT_BAUD
-from firmware_proto.enums import TileMode
+from firmware_proto.enums import Capability, TileMode
 from firmware_proto.link import Link, LinkClosed
 from sim.array_wiring import (
     HOST_NODE,
@@ -71,6 +71,7 @@ from sim.array_wiring import (
 )
 from sim.bus import UART_LATENCY, USB_LATENCY, FaultModel, SimBus, SimLink
 from sim.motors import MotorParams, RecordingDriver, SetpointRecord, SimMotorDriver, SimMotors
+from sim.motors_faults import MotorFaultKind
 from sim.virtual_time import run_virtual
 from tilenet.agent import AgentConfig, AgentFaults, MemoryStore, TileAgent
 from tilenet.agent.faults import NO_FAULTS
@@ -108,8 +109,11 @@ class VirtualArrayConfig:
     ``rewire``: wiring mistakes (:class:`Rewire`). ``root``: the tile the host's
     USB is plugged into. ``seed``: the bus fault seed. ``neutral``: start pose
     (δ rad, φ rad, r mm; tile frame = array frame at φ = 0). ``motor_params``:
-    the motor model. ``record_setpoints``: keep every setpoint each driver
-    receives (:attr:`VirtualArray.setpoint_log`; costs memory, for tests).
+    the motor model. ``motor_faults``: motor faults injected at construction,
+    ``(tile, leg 0..2, kind)`` (:mod:`sim.motors_faults`; later ones with
+    ``va.drivers[rc].inject_stall(leg)`` etc.). ``record_setpoints``: keep
+    every setpoint each driver receives (:attr:`VirtualArray.setpoint_log`;
+    costs memory, for tests).
     ``shared_ticker``: tick every agent's setpoint loop from one
     :class:`tilenet.agent.ticker.SharedTicker` (default on: one wake-up per
     period for the whole array instead of one timer per tile). The tiles tick
@@ -117,6 +121,18 @@ class VirtualArrayConfig:
     restarted with :meth:`VirtualArray.restart`, which joins the array's phase
     under the shared ticker and keeps its own boot phase without it. Hardware
     tiles run on independent phases; turn it off to model a restart's phase.
+    ``quiescent``: under the shared ticker, a tile with nothing to do does not
+    tick (:func:`tilenet.agent.setpoint_loop.quiet_until`: at rest, encoders
+    unchanged; asleep until its next deadline, a received chunk, or its
+    encoders reading differently — checked for the whole bank once per period,
+    :meth:`VirtualArray.encoder_watch`). Default on: the run is the same, bit
+    for bit, as with every tile ticking (``counters.ticks`` counts the ticks
+    executed, and ``record_setpoints`` logs only those). Ignored without the
+    shared ticker. ``change_chatter_above``: an array of more tiles than this
+    whose ``agent`` config is the default runs every agent with
+    :meth:`tilenet.agent.AgentConfig.change_driven` chatter (NeighbourPose on
+    change plus a keep-alive: docs/large_arrays.md) — at the default periodic
+    §9.4 chatter a 32×32 array in real time cannot keep up; None: never.
     """
 
     array: ArrayGeometry = field(default_factory=ArrayGeometry)
@@ -134,8 +150,11 @@ class VirtualArrayConfig:
     seed: int = 0
     neutral: Pose = NEUTRAL_POSE
     motor_params: MotorParams | None = None
+    motor_faults: tuple[tuple[TileIndex, int, MotorFaultKind], ...] = ()
     record_setpoints: bool = False
     shared_ticker: bool = True
+    quiescent: bool = True
+    change_chatter_above: int | None = 256
 
 
 class VirtualArray:
@@ -157,6 +176,9 @@ class VirtualArray:
                 raise ValueError(f"missing tile {rc} is not a tile of {rows}×{cols}")
         self.rows = rows
         self.cols = cols
+        large = cfg.change_chatter_above is not None and rows * cols > cfg.change_chatter_above
+        if large and cfg.agent == AgentConfig():
+            cfg = dataclasses.replace(cfg, agent=AgentConfig.change_driven())
         self.config = cfg
         geom = cfg.array
         if (geom.rows, geom.cols) != (rows, cols):
@@ -189,6 +211,7 @@ class VirtualArray:
             self.stores[rc] = MemoryStore()
             if cfg.record_setpoints:
                 self.setpoint_log[rc] = []
+        self._inject_motor_faults(cfg.motor_faults)
         self._links = wire_array(
             self.bus, geom, CableSpec(cfg.baud, cfg.latency, cfg.faults), cfg.rewire
         )
@@ -199,7 +222,24 @@ class VirtualArray:
         #: The host's end of the USB cable to the root tile.
         self.host: SimLink = host_end
         #: The shared setpoint ticker (``config.shared_ticker``), else None.
-        self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
+        self.ticker = (
+            SharedTicker(
+                1.0 / cfg.agent.setpoint_rate_hz,
+                quiescent=cfg.quiescent,
+                watch=self.encoder_watch if cfg.quiescent else None,
+            )
+            if cfg.shared_ticker
+            else None
+        )
+        #: Ticker key (``id(agent)``) of each present tile, bank slice order.
+        self._keys: list[int] = [0] * len(self.coords)
+        #: The bank's encoder readings at the previous period (the watch compares).
+        self._watched: FloatArray | None = None
+        #: Ticker keys of tiles whose injected motor faults changed since the last watch.
+        self._fault_woken: set[int] = set()
+        # The simulated motors can fake faults: the agents say so (InjectMotorFault).
+        caps = int(cfg.agent.capabilities | Capability.FAULT_INJECTION)
+        self._agent_config = cfg.agent.model_copy(update={"capabilities": caps})
         self.agents: dict[TileIndex, TileAgent] = {}
         for rc in self.coords:
             self.agents[rc] = self._make_agent(rc, self._links[rc])
@@ -207,6 +247,16 @@ class VirtualArray:
         self._tasks: dict[TileIndex, asyncio.Task[None]] = {}
         self._started_once = False
         self._ticker_task: asyncio.Task[None] | None = None
+
+    def _inject_motor_faults(
+        self, faults: tuple[tuple[TileIndex, int, MotorFaultKind], ...]
+    ) -> None:
+        for rc, leg, kind in faults:
+            if rc not in self.drivers:
+                raise ValueError(
+                    f"motor fault on tile {rc}: not a present tile of {self.rows}×{self.cols}"
+                )
+            self.drivers[rc].inject_motor_fault(leg, kind)
 
     def _new_bank(self, start_time: float) -> SimMotors:
         # The bank integrates from start_time: it must be the loop's clock at start,
@@ -224,17 +274,37 @@ class VirtualArray:
         driver: Any = self.drivers[rc]
         if cfg.record_setpoints:
             driver = RecordingDriver(self.drivers[rc], self.setpoint_log[rc])
-        return TileAgent(
+        agent = TileAgent(
             links,
             driver,
             array=self.geometry,
-            config=cfg.agent,
+            config=self._agent_config,
             store=self.stores[rc],
             unique_id=b"sim" + bytes([r, c]),
             faults=cfg.tile_faults.get(rc, cfg.all_faults),
             name=tile_node(r, c),
             ticker=self.ticker,
         )
+        self._keys[self.index[rc]] = id(agent)
+        key = id(agent)
+        self.drivers[rc].injected.on_change = lambda: self._fault_woken.add(key)
+        return agent
+
+    def encoder_watch(self, now: float) -> list[int]:
+        """Ticker keys of the tiles whose encoders read differently at ``now`` (s)
+        than at the previous call: the quiescent ticker wakes them (one vectorised
+        comparison of the whole bank per period, instead of a tick per tile)."""
+        joints = self.motors.measured_joints(now)
+        before, self._watched = self._watched, joints
+        woken, self._fault_woken = self._fault_woken, set()
+        ticker = self.ticker
+        if ticker is None or not ticker.sleeping:
+            return []
+        if before is None or before is joints or before.shape != joints.shape:
+            return []
+        changed = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
+        keys = self._keys
+        return [keys[i] for i in changed.tolist()] + sorted(woken - {keys[i] for i in changed})
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -25,6 +25,9 @@ flag                       what is wrapped, and the rule it breaks
 ``never_latch_heartbeat``  the Heartbeat entry of the handler table
                            (:func:`never_latching`): heartbeat loss still puts the tile
                            in safe hold, but the next heartbeat clears the latch
+``never_detect_stall``     the motor fault watch (:meth:`AgentFaults.motor_watch`): its
+                           stall time is infinite, so a jammed leg is never reported
+                           (the encoder rule still holds)
 ``refuse_identify_when_latched``  the Identify entry (:func:`identify_latching`):
                            Identify is treated as motion, refused LATCHED while latched
 =========================  ===========================================================
@@ -56,6 +59,7 @@ from firmware_proto.messages import Message
 from tilenet.agent import faults_suite as suite_faults
 from tilenet.agent.context import AgentContext, Handler, Reply
 from tilenet.agent.errors import Refused
+from tilenet.agent.motor_faults import MOTOR_FAULT_LIMITS, MotorWatch
 from tilenet.agent.network import Network
 from tilenet.agent.ports import PortState
 from tilenet.agent.receive import deliver
@@ -222,6 +226,7 @@ class AgentFaults:
     replay_other_requests: bool = False
     forward_to_arrival_port: bool = False
     never_latch_heartbeat: bool = False
+    never_detect_stall: bool = False
     refuse_identify_when_latched: bool = False
     # The flags of tilenet.agent.faults_suite (issue 9's cases):
     ignore_hold: bool = False
@@ -257,6 +262,12 @@ class AgentFaults:
         if self.replay_other_requests:
             return SeqOnlyReplyCache(capacity)
         return ReplyCache(capacity)
+
+    def motor_watch(self) -> MotorWatch:
+        """The motor fault watch (encoder and stall rules)."""
+        if self.never_detect_stall:
+            return MotorWatch(MOTOR_FAULT_LIMITS.without_stall_detection())
+        return MotorWatch()
 
     def receive(self, receive: Receive) -> Receive:
         """The receive path's entry for decoded frames."""

@@ -13,6 +13,7 @@ from firmware_proto.conformance.cases import (  # noqa: F401  (registration by i
     commands,
     drops,
     enumeration,
+    faults,
     framing,
     identity,
     look_ahead,
