@@ -69,6 +69,8 @@ REQUIRED = {
     "forwarding.no_route",
     "forwarding.look_ahead",
     "motion.strain_limit",
+    "faults.stall",
+    "faults.encoder",
 }
 
 
