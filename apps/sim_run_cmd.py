@@ -18,6 +18,7 @@ from apps.array_args import add_array_option
 from apps.cli import UsageError, add_command
 from apps.exit_codes import EXIT_FAILED, EXIT_OK, epilog
 from apps.logs import configure_logging
+from apps.objects_args import add_object_options, several_objects
 from apps.values import input_file, integer, make_output_dir, number, point
 from apps.view_args import add_view_options, check_view_options, open_view
 
@@ -55,7 +56,7 @@ def register(sim_sub: Any) -> None:
         full_name="sim run",
     )
     add_array_option(p, default=(2, 2))
-    p.add_argument("--object", choices=OBJECTS, default="puck", help="object (puck)")
+    add_object_options(p, kinds=OBJECTS, default="puck")  # also several: KIND@X,Y->X,Y
     p.add_argument(
         "--start",
         type=point,
@@ -232,6 +233,10 @@ def _watcher(args: argparse.Namespace, spec: Any) -> tuple[Any, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if several_objects(args):
+        from apps.several_cmd import run_sim
+
+        return run_sim(args)
     spec = _spec(args)
     check_view_options(args)
     if spec.realtime and getattr(args, "speed", None) is not None:

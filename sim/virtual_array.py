@@ -121,6 +121,18 @@ class VirtualArrayConfig:
     restarted with :meth:`VirtualArray.restart`, which joins the array's phase
     under the shared ticker and keeps its own boot phase without it. Hardware
     tiles run on independent phases; turn it off to model a restart's phase.
+    ``quiescent``: under the shared ticker, a tile with nothing to do does not
+    tick (:func:`tilenet.agent.setpoint_loop.quiet_until`: at rest, encoders
+    unchanged; asleep until its next deadline, a received chunk, or its
+    encoders reading differently — checked for the whole bank once per period,
+    :meth:`VirtualArray.encoder_watch`). Default on: the run is the same, bit
+    for bit, as with every tile ticking (``counters.ticks`` counts the ticks
+    executed, and ``record_setpoints`` logs only those). Ignored without the
+    shared ticker. ``change_chatter_above``: an array of more tiles than this
+    whose ``agent`` config is the default runs every agent with
+    :meth:`tilenet.agent.AgentConfig.change_driven` chatter (NeighbourPose on
+    change plus a keep-alive: docs/large_arrays.md) — at the default periodic
+    §9.4 chatter a 32×32 array in real time cannot keep up; None: never.
     """
 
     array: ArrayGeometry = field(default_factory=ArrayGeometry)
@@ -141,6 +153,8 @@ class VirtualArrayConfig:
     motor_faults: tuple[tuple[TileIndex, int, MotorFaultKind], ...] = ()
     record_setpoints: bool = False
     shared_ticker: bool = True
+    quiescent: bool = True
+    change_chatter_above: int | None = 256
 
 
 class VirtualArray:
@@ -162,6 +176,9 @@ class VirtualArray:
                 raise ValueError(f"missing tile {rc} is not a tile of {rows}×{cols}")
         self.rows = rows
         self.cols = cols
+        large = cfg.change_chatter_above is not None and rows * cols > cfg.change_chatter_above
+        if large and cfg.agent == AgentConfig():
+            cfg = dataclasses.replace(cfg, agent=AgentConfig.change_driven())
         self.config = cfg
         geom = cfg.array
         if (geom.rows, geom.cols) != (rows, cols):
@@ -205,7 +222,21 @@ class VirtualArray:
         #: The host's end of the USB cable to the root tile.
         self.host: SimLink = host_end
         #: The shared setpoint ticker (``config.shared_ticker``), else None.
-        self.ticker = SharedTicker(1.0 / cfg.agent.setpoint_rate_hz) if cfg.shared_ticker else None
+        self.ticker = (
+            SharedTicker(
+                1.0 / cfg.agent.setpoint_rate_hz,
+                quiescent=cfg.quiescent,
+                watch=self.encoder_watch if cfg.quiescent else None,
+            )
+            if cfg.shared_ticker
+            else None
+        )
+        #: Ticker key (``id(agent)``) of each present tile, bank slice order.
+        self._keys: list[int] = [0] * len(self.coords)
+        #: The bank's encoder readings at the previous period (the watch compares).
+        self._watched: FloatArray | None = None
+        #: Ticker keys of tiles whose injected motor faults changed since the last watch.
+        self._fault_woken: set[int] = set()
         # The simulated motors can fake faults: the agents say so (InjectMotorFault).
         caps = int(cfg.agent.capabilities | Capability.FAULT_INJECTION)
         self._agent_config = cfg.agent.model_copy(update={"capabilities": caps})
@@ -243,7 +274,7 @@ class VirtualArray:
         driver: Any = self.drivers[rc]
         if cfg.record_setpoints:
             driver = RecordingDriver(self.drivers[rc], self.setpoint_log[rc])
-        return TileAgent(
+        agent = TileAgent(
             links,
             driver,
             array=self.geometry,
@@ -254,6 +285,26 @@ class VirtualArray:
             name=tile_node(r, c),
             ticker=self.ticker,
         )
+        self._keys[self.index[rc]] = id(agent)
+        key = id(agent)
+        self.drivers[rc].injected.on_change = lambda: self._fault_woken.add(key)
+        return agent
+
+    def encoder_watch(self, now: float) -> list[int]:
+        """Ticker keys of the tiles whose encoders read differently at ``now`` (s)
+        than at the previous call: the quiescent ticker wakes them (one vectorised
+        comparison of the whole bank per period, instead of a tick per tile)."""
+        joints = self.motors.measured_joints(now)
+        before, self._watched = self._watched, joints
+        woken, self._fault_woken = self._fault_woken, set()
+        ticker = self.ticker
+        if ticker is None or not ticker.sleeping:
+            return []
+        if before is None or before is joints or before.shape != joints.shape:
+            return []
+        changed = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
+        keys = self._keys
+        return [keys[i] for i in changed.tolist()] + sorted(woken - {keys[i] for i in changed})
 
     # ------------------------------------------------------------------ lifecycle
 
