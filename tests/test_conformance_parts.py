@@ -57,21 +57,20 @@ REQUIRED = {
     "forwarding.broadcast",
     "forwarding.link_cut",
     "state.stream",
-    # added for issue 9: the spec-and-suite fixes, Identify, and motor faults
     "messages.identify",
     # issue 9: every area the independent implementation found untested
     "messages.bad_body",
     "messages.canonical_encoding",
     "states.hold",
     "motion.vibrate",
-    "motion.strain_limit",
     "config.ranges",
     "calibration.store",
     "forwarding.hop_limit",
     "forwarding.no_route",
+    "forwarding.look_ahead",
+    "motion.strain_limit",
     "faults.stall",
     "faults.encoder",
-    "forwarding.look_ahead",
 }
 
 
