@@ -157,8 +157,8 @@ def _execute(
         st.counters.handler_errors += 1
         _log.error("handler_failed", tile=st.name, type=msg.type, error=repr(exc))
         return m.Nack(msg.type, NackCode.INTERNAL, msg.hops, 0) if refusal_answered(msg) else None
-    if contract.role is Role.REQUEST:
-        st.counters.executed += 1
+    if contract.role is Role.REQUEST and msg.type != m.Assign.TYPE:
+        st.counters.executed += 1  # Assign is tile-to-tile set-up, not counted (§7.2.1)
     kind = success_reply_kind(msg)
     if kind is None:
         return None
