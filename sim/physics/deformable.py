@@ -25,11 +25,18 @@ ways, in this order each step:
 2. while in contact an object's mass is lumped onto the nodes under its
    footprint (bilinear weights of its four ring samples), so the sheet
    carries its weight and inertia — the dimple — and gets the force
-   −m·a_rel of its sliding or rolling relative to the sheet (Newton's third
-   law for the friction); a landing object hands its normal momentum to
-   those nodes (a perfectly inelastic impact; bounces come back from the
-   sheet's elasticity); an object the sheet accelerates away from faster
-   than gravity launches;
+   −m·a_rel of its sliding relative to the sheet (Newton's third law for
+   the friction). A rolling ball resists the sheet's tangential motion with
+   only 2/7 of its mass (the rest goes into spinning it), so 2/7·m is lumped
+   and the rest of its force, m·(g − a_s) − m·a_rel − 2/7·m·(g − a_s), is
+   applied as a load: lumping all of m and correcting with +5/7·m·a_s (the
+   surface acceleration the ball felt, low-passed and a step old) fed the
+   sheet's motion back with a delay and pumped energy into it (a resting
+   ball on a η = 0.02 strip shook itself off within a second); the delayed
+   part left now adds inertia, which damps. A landing object hands its
+   normal momentum to those nodes (a perfectly inelastic impact; bounces
+   come back from the sheet's elasticity); an object the sheet accelerates
+   away from faster than gravity launches;
 3. the sheet steps in XPBD substeps;
 4. objects in contact are carried by the displacement of the material point
    under them; the surface velocity and (low-passed) acceleration they feel
@@ -54,7 +61,7 @@ from dataclasses import replace
 import numpy as np
 import numpy.typing as npt
 
-from sim.physics import sheet_kernels
+from sim.physics import sheet_bodies, sheet_rows
 from sim.physics.base import (
     DEFAULT_OBJECT,
     NoObjectError,
@@ -66,7 +73,6 @@ from sim.physics.base import (
     initial_motion,
     placement_point,
 )
-from sim.physics.bilinear import EDGE_TOL, inverse_bilinear
 from sim.physics.contacts import ContactCounter, resolve_contacts
 from sim.physics.meshes import SheetMesh, grid_faces
 from sim.physics.model25d import GRAVITY, NEUTRAL_POSE
@@ -85,6 +91,7 @@ from sim.physics.point_mass import (
 )
 from sim.physics.sheet_grid import SheetGrid
 from sim.physics.sheet_kernels import AVAILABLE as COMPILED_AVAILABLE
+from sim.physics.sheet_locate import SheetLocator
 from sim.physics.sheet_params import SheetMaterial, SheetNumerics
 from sim.physics.sheet_solver import SheetState, advance
 from sim.physics.surface import SurfaceGeometry
@@ -93,8 +100,6 @@ from tilenet.geometry import ArrayGeometry
 __all__ = ["DeformableSurface"]
 
 FloatArray = npt.NDArray[np.float64]
-#: Cells searched around an object's last cell, each way.
-_REACH = 3
 #: Time constant of the velocity damping while the sheet settles before time 0, s,
 #: applied every ``_SETTLE_CHUNK`` s (dynamic relaxation: finds the static shape).
 _SETTLE_TAU = 0.02
@@ -135,6 +140,8 @@ class DeformableSurface(SurfacePhysics):
         self._jitter = float(jitter)
         self._g = float(gravity)
         self.grid = SheetGrid(array, self.material, self.numerics)
+        self._cell_pvc_flat = np.ascontiguousarray(self.grid.cell_pvc.ravel())
+        self._node_mass_flat = np.ascontiguousarray(self.grid.mass.ravel())
         #: The substep used, s: the numerics' or the bending's stability limit.
         self.substep = min(self.numerics.substep, self.grid.stable_substep())
         if poses is None:
@@ -143,6 +150,7 @@ class DeformableSurface(SurfacePhysics):
         bonded = self._bonded_positions(self._poses)
         x0 = self._initial_shape(bonded)
         self.state = SheetState(self.grid, x0, self._g, self.numerics.floor)
+        self._where = SheetLocator(self.grid, self.state, self._compiled)
         self._bonded_from = self._bonded_to = bonded
         self._ramp_t0, self._ramp_len = 0.0, 0.0
         self._t = 0.0
@@ -307,10 +315,30 @@ class DeformableSurface(SurfacePhysics):
         pts = np.stack([xa.ravel(), ya.ravel()], -1)
         out = np.full(len(pts), np.nan)
         for lo in range(0, len(pts), 64):
-            cell, s, t = self._locate_all(pts[lo : lo + 64])
+            cell, s, t = self._where.locate_all(pts[lo : lo + 64])
             ok = cell >= 0
-            out[lo : lo + 64][ok] = self._material_points(cell[ok], s[ok], t[ok])[:, 2]
+            out[lo : lo + 64][ok] = self._where.material_points(cell[ok], s[ok], t[ok])[:, 2]
         return out.reshape(xa.shape)
+
+    def plate_loads(self) -> FloatArray:
+        """What the sheet did to each plate over the last step (the mean over its
+        substeps), (rows, cols, 6): the force (N, array frame) the sheet, the
+        objects on it and its bonded weight put on the plate, then the moment
+        (N·m) of those forces about the plate's top-face centre. Exact to the
+        constraint forces of the projection: at rest the forces sum to the
+        sheet's and the objects' weight."""
+        g, st = self.grid, self.state
+        rows, cols = self.array.rows, self.array.cols
+        out = np.zeros((rows, cols, 6))
+        tile = g.tile.ravel()
+        for t in range(rows * cols):
+            on = tile == t
+            f = st.reaction[on]  # kg·mm/s² = mN
+            x = st.x[on]
+            arm = x - x.mean(axis=0)
+            out[t // cols, t % cols, :3] = f.sum(axis=0) * 1e-3
+            out[t // cols, t % cols, 3:] = np.cross(arm, f).sum(axis=0) * 1e-6  # mN·mm → N·m
+        return out
 
     def sheet_mesh(self) -> SheetMesh:
         """The sheet's own grid: its nodes and two triangles per cell, labelled
@@ -327,7 +355,12 @@ class DeformableSurface(SurfacePhysics):
     def step(self, dt: float) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise StepError(dt)
-        anchors = self._step_bodies(dt)
+        fast = self._compiled and sheet_bodies.AVAILABLE and bool(self._order)
+        if fast:
+            packed = sheet_rows.pack(self._order, self._specs)
+            self._step_bodies_compiled(packed, dt)
+        else:
+            anchors = self._step_bodies(dt)
         n = max(1, math.ceil(dt / self.substep - 1e-9))
         h = dt / n
         ends = self._t + h * np.arange(1, n + 1)
@@ -342,9 +375,39 @@ class DeformableSurface(SurfacePhysics):
         self.state.load[:] = 0.0
         self._t += dt
         self._stepped = True
-        self._carry_bodies(anchors, dt)
+        if fast:
+            fs, ints, _, anchor_rows = packed
+            sheet_bodies.carry_bodies(
+                self.state.x, self.grid.nu, fs, ints, anchor_rows, dt, self.numerics.accel_tau
+            )
+            sheet_rows.unpack(self._order, self._specs, fs, ints)
+        else:
+            self._carry_bodies(anchors, dt)
         if len(self._order) > 1:
             resolve_contacts(self._order, self.contacts, self._t)
+
+    # -- objects on the sheet: the compiled path (sim.physics.sheet_bodies) -------
+
+    def _step_bodies_compiled(self, packed: sheet_rows.Packed, dt: float) -> None:
+        g, st = self.grid, self.state
+        fs, ints, sp, anchors = packed
+        sheet_bodies.step_bodies(
+            st.x,
+            st.v,
+            g.nv,
+            g.nu,
+            self._cell_pvc_flat,
+            self._node_mass_flat,
+            g.free,
+            st.extra_mass,
+            st.load,
+            fs,
+            ints,
+            sp,
+            dt,
+            self._g,
+            anchors,
+        )
 
     # -- objects on the sheet -----------------------------------------------------
 
@@ -372,7 +435,7 @@ class DeformableSurface(SurfacePhysics):
             if cells[0] < 0:
                 continue
             cell, s, t = int(cells[0]), float(ss[0]), float(ts[0])
-            anchors[body.object_id] = (cell, s, t, self._point(cell, s, t))
+            anchors[body.object_id] = (cell, s, t, self._where.point(cell, s, t))
             if was_contact:
                 a_rel = scale(sub(body.vel, vel_before), 1.0 / dt)
                 self._lump(body, a_rel, None)
@@ -398,10 +461,24 @@ class DeformableSurface(SurfacePhysics):
         if not ok.any():
             cell, s, t = cells[:1], ss[:1], ts[:1]
             ok = cell >= 0
-        nodes, weights = self._node_weights(cell[ok], s[ok], t[ok])
+        nodes, weights = self._where.node_weights(cell[ok], s[ok], t[ok])
         weights = weights / weights.sum()
         m = body.spec.mass
         st = self.state
+        if landing is None and body.spec.rolls and not body.sticking:
+            # Rolling: the sheet carries 2/7 of the ball's mass as inertia (what a
+            # rolling ball resists tangentially) and the rest of its force
+            # explicitly (module docstring, step 2).
+            a_s = body.a_s
+            k = 5.0 / 7.0
+            force = (
+                k * -a_s[0] - a_rel[0],
+                k * -a_s[1] - a_rel[1],
+                k * (-self._g - a_s[2]) - a_rel[2],
+            )
+            np.add.at(st.extra_mass, nodes, 2.0 / 7.0 * m * weights)
+            np.add.at(st.load, nodes, m * weights[:, None] * np.asarray(force)[None, :])
+            return
         np.add.at(st.extra_mass, nodes, m * weights)
         np.add.at(st.load, nodes, -m * weights[:, None] * np.asarray(a_rel)[None, :])
         if landing is not None:
@@ -421,7 +498,7 @@ class DeformableSurface(SurfacePhysics):
             if anchor is None or not (body.on_array and body.contact):
                 continue
             cell, s, t, before = anchor
-            after = self._point(cell, s, t)
+            after = self._where.point(cell, s, t)
             move = (
                 float(after[0] - before[0]),
                 float(after[1] - before[1]),
@@ -441,7 +518,7 @@ class DeformableSurface(SurfacePhysics):
         the sheet."""
         rho = body.spec.footprint_radius
         pts = np.array([[x, y], [x + rho, y], [x - rho, y], [x, y + rho], [x, y - rho]])
-        cell, s, t, heights = self._locate_near(body, pts)
+        cell, s, t, heights = self._where.locate_near(body.hints[0], pts)
         self._samples[body.object_id] = (cell, s, t)
         if cell[0] < 0:
             return None
@@ -453,107 +530,6 @@ class DeformableSurface(SurfacePhysics):
         body.hints[0] = int(cell[0])
         body.patch = (x, y, z, gx, gy)
         return z, normal_from_slope(gx, gy)
-
-    # -- locating plan points on the sheet ----------------------------------------
-
-    def _cell_quads(self, cells: npt.NDArray[np.intp]) -> FloatArray:
-        """Plan-view corners q00, q10, q01, q11 of cells (flat (j, i) index), (n, 4, 2)."""
-        g = self.grid
-        j, i = np.divmod(cells, g.nu - 1)
-        base = j * g.nu + i
-        idx = np.stack([base, base + 1, base + g.nu, base + g.nu + 1], -1)
-        out: FloatArray = self.state.x[idx, :2]
-        return out
-
-    def _locate_cells(
-        self, cells: npt.NDArray[np.intp], pts: FloatArray
-    ) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
-        """The cell among ``cells`` containing each of ``pts`` (the highest where
-        several do), with (s, t); cell −1 where none does."""
-        quads = self._cell_quads(cells)
-        s, t = inverse_bilinear(quads[None], pts[:, None, :])
-        lo, hi = -EDGE_TOL, 1.0 + EDGE_TOL
-        inside = (s >= lo) & (s <= hi) & (t >= lo) & (t <= hi)
-        z = np.full(inside.shape, -np.inf)
-        if inside.any():
-            r, c = np.nonzero(inside)
-            z[r, c] = self._material_points(cells[c], s[r, c], t[r, c])[:, 2]
-        best = np.argmax(z, axis=1)
-        rows = np.arange(len(pts))
-        found = inside[rows, best]
-        cell = np.where(found, cells[best], -1)
-        return (
-            cell,
-            np.clip(np.where(found, s[rows, best], 0.0), 0.0, 1.0),
-            np.clip(np.where(found, t[rows, best], 0.0), 0.0, 1.0),
-        )
-
-    def _locate_all(self, pts: FloatArray) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
-        g = self.grid
-        return self._locate_cells(np.arange((g.nv - 1) * (g.nu - 1)), pts)
-
-    def _locate_near(
-        self, body: Body, pts: FloatArray
-    ) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
-        """Locate ``pts`` among the cells near ``body``'s last cell, then anywhere:
-        (cell, s, t, sheet height z (NaN off the sheet))."""
-        g = self.grid
-        hint = body.hints[0]
-        if hint >= 0 and self._compiled:
-            j0, i0 = divmod(hint, g.nu - 1)
-            cell, stz = sheet_kernels.locate_near(self.state.x, g.nv, g.nu, j0, i0, _REACH, pts)
-            s, t, z = stz[:, 0].copy(), stz[:, 1].copy(), stz[:, 2].copy()
-        elif hint >= 0:
-            j0, i0 = divmod(hint, g.nu - 1)
-            jj = np.arange(max(j0 - _REACH, 0), min(j0 + _REACH + 1, g.nv - 1))
-            ii = np.arange(max(i0 - _REACH, 0), min(i0 + _REACH + 1, g.nu - 1))
-            near = (jj[:, None] * (g.nu - 1) + ii[None, :]).ravel()
-            cell, s, t = self._locate_cells(near, pts)
-            z = np.full(len(pts), np.nan)
-        else:
-            cell, s, t = self._locate_all(pts)
-            z = np.full(len(pts), np.nan)
-        missing = cell < 0
-        if missing.any():
-            c2, s2, t2 = self._locate_all(pts[missing])
-            cell[missing], s[missing], t[missing] = c2, s2, t2
-        todo = (cell >= 0) & (missing | np.isnan(z))
-        if todo.any():
-            z[todo] = self._material_points(cell[todo], s[todo], t[todo])[:, 2]
-        z[cell < 0] = np.nan
-        return cell, s, t, z
-
-    def _node_weights(
-        self, cells: npt.NDArray[np.intp], s: FloatArray, t: FloatArray
-    ) -> tuple[npt.NDArray[np.intp], FloatArray]:
-        """Flat node indices (4n,) and bilinear weights (4n,) of located points."""
-        g = self.grid
-        j, i = np.divmod(cells, g.nu - 1)
-        base = j * g.nu + i
-        nodes = np.concatenate([base, base + 1, base + g.nu, base + g.nu + 1])
-        w = np.concatenate([(1 - s) * (1 - t), s * (1 - t), (1 - s) * t, s * t])
-        return nodes, w
-
-    def _point(self, cell: int, s: float, t: float) -> FloatArray:
-        """One sheet point (3,) mm at located (cell, s, t)."""
-        nu = self.grid.nu
-        j, i = divmod(cell, nu - 1)
-        a = j * nu + i
-        x = self.state.x
-        out: FloatArray = (1 - t) * ((1 - s) * x[a] + s * x[a + 1]) + t * (
-            (1 - s) * x[a + nu] + s * x[a + nu + 1]
-        )
-        return out
-
-    def _material_points(
-        self, cells: npt.NDArray[np.intp], s: FloatArray, t: FloatArray
-    ) -> FloatArray:
-        """Sheet points (n, 3) mm at located (cell, s, t)."""
-        nodes, w = self._node_weights(cells, s, t)
-        n = len(cells)
-        p = self.state.x[nodes] * w[:, None]
-        out: FloatArray = p[:n] + p[n : 2 * n] + p[2 * n : 3 * n] + p[3 * n :]
-        return out
 
 
 def _fill_between(

@@ -26,9 +26,32 @@ where the plate puts them); the others are free.
   mean-curvature normal, so this is the plate energy ½·D·(κ₁ + κ₂)² with the
   Gaussian term dropping out (K = 0). On the grid, Δ is the 5-point
   Laplacian (non-uniform spacing allowed); on a free edge only the second
-  difference along the edge is used (free-edge natural condition). The force
-  −D·A·Lᵀ·L·x is linear in x: a fixed sparse stencil, applied explicitly.
+  difference along the edge is used (free-edge natural condition). Only the
+  part of L·x along the node normal n is curvature; its in-plane part is
+  non-uniform in-plane strain, which the springs already carry (and which
+  a slack sheet, crammed into less plan area than it has, is full of: kept,
+  it held the centre square up in crumples 10–20 mm high). So the force is
+  −D·A·Lᵀ(n n·L·x), n from the current shape (held over the substep).
+* **Compression** — a thin sheet cannot carry more compression than it
+  buckles at: below the lattice's resolution it wrinkles (tension-field
+  theory, Wagner 1929; Steigmann, *Proc. R. Soc. A* 429, 1990; in cloth
+  simulation Choi & Ko, SIGGRAPH 2002, buckle compressed springs the same
+  way). A spring of rest length l stands for a strip of sheet l long, which
+  buckles (Euler, pinned: the lower bound; clamped ends give 4×) at the
+  critical strain π²·D/(l²·E·t); past it the spring's compressive force
+  stays at its buckling load k·ε_cr·l = 0.375·π²·D/l per cell share
+  (laminate: ε_cr ≈ 0.05 % at 15 mm, 1.1 kN/m per spring; bare rubber 1 %).
+  Tension is linear.
+* **Bare rubber** — the centre squares' bare rubber is slack (150 mm of it
+  between plate corners 111 mm apart, 212 mm along a diagonal of 157 mm) and
+  its bending length (D/ρg)^⅓ = 37 mm is a quarter of the square, so it
+  hangs as a bag whose excess folds at a scale the 15 mm lattice cannot
+  resolve. It is modelled as a tension-field membrane: no bending, no
+  compression (``SheetNumerics.rubber_bending`` = True gives it its own D
+  and buckling load instead, for comparison: the square then stands in
+  crumples). Nodes next to a film-covered cell bend with the laminate's D.
 
+Units: mm, kg, s (so N/m springs read as kg/s², D in kg·mm²/s²).
 Units: mm, kg, s (so N/m springs read as kg/s², D in kg·mm²/s²).
 """
 
@@ -82,13 +105,16 @@ def axis_nodes(
 @dataclass(frozen=True)
 class Springs:
     """One colour of springs (no node twice): node indices ``a``, ``b`` (flat),
-    rest length mm, stiffness kg/s² (N/m) and damping coefficient kg/s."""
+    rest length mm, stiffness kg/s² (N/m), damping coefficient kg/s, and the
+    compressive force at which the material it stands for buckles, kg·mm/s²
+    (mN; ``inf``: never)."""
 
     a: IntArray
     b: IntArray
     rest: FloatArray
     stiffness: FloatArray
     damping: FloatArray
+    buckling: FloatArray
 
 
 class SheetGrid:
@@ -118,16 +144,15 @@ class SheetGrid:
         self.cell_kind, self.cell_pvc = _cell_regions(own_u, own_v, material)
         self.node_pvc = _node_any(self.cell_pvc, self.shape)
         self.mass = _node_mass(self.u, self.v, self.cell_pvc, material)
-        self.springs = _springs(self.u, self.v, self.cell_pvc, self.free, material)
+        self.springs = _springs(self.u, self.v, self.cell_pvc, self.free, material, numerics)
         self._bending_setup(material, numerics)
 
     # -- bending ---------------------------------------------------------------
 
     def _bending_setup(self, material: SheetMaterial, numerics: SheetNumerics) -> None:
         du, dv = np.diff(self.u), np.diff(self.v)
-        d_node = np.where(
-            self.node_pvc, material.bending_stiffness(True), material.bending_stiffness(False)
-        )
+        rubber_d = material.bending_stiffness(False) if numerics.rubber_bending else 0.0
+        d_node = np.where(self.node_pvc, material.bending_stiffness(True), rubber_d)
         d_node = d_node * _MM2_PER_M2 * numerics.bending_scale  # kg·mm²/s²
         eta = np.where(self.node_pvc, material.loss(True), material.loss(False))
         area = np.outer(_node_span(dv), _node_span(du))
@@ -166,21 +191,18 @@ class SheetGrid:
             d = x[spr.a] - x[spr.b]
             c = np.sqrt(np.einsum("ij,ij->i", d, d)) - spr.rest
             stretch += 0.5 * float(np.sum(spr.stiffness * c * c))
-        q = self._laplacian(x.reshape(self.nv, self.nu, 3))
+        grid = x.reshape(self.nv, self.nu, 3)
+        q = _normal_part(self._laplacian(grid), node_normals(grid))
         bend = 0.5 * float(np.sum(self.bend_weight[..., None] * q * q))
         return stretch * 1e-6, bend * 1e-6  # kg·mm²/s² → J
 
-    def bending_force(self, x: FloatArray) -> FloatArray:
-        """−∂E_b/∂x for node positions ``x`` (nv, nu, 3) mm: kg·mm/s²."""
-        out: FloatArray = -self._laplacian_transpose(
-            self._laplacian(x) * self.bend_weight[..., None]
-        )
-        return out
-
-    def bending_damping(self, v: FloatArray) -> FloatArray:
-        """The Kelvin–Voigt damping force of the bending stencil for node
-        velocities ``v`` (nv, nu, 3) mm/s: kg·mm/s²."""
-        q = self._laplacian(v) * self.bend_damping[..., None]
+    def bending_forces(self, x: FloatArray, v: FloatArray) -> FloatArray:
+        """The bending force −D·A·Lᵀ(n n·L·x) and its Kelvin–Voigt damping
+        −c·A·Lᵀ(n n·L·v) for node positions ``x`` (nv, nu, 3) mm and velocities
+        ``v`` mm/s, with the node normals n of ``x`` held: kg·mm/s²."""
+        n = node_normals(x)
+        q = _normal_part(self._laplacian(x), n) * self.bend_weight[..., None]
+        q += _normal_part(self._laplacian(v), n) * self.bend_damping[..., None]
         out: FloatArray = -self._laplacian_transpose(q)
         return out
 
@@ -211,6 +233,30 @@ class SheetGrid:
         out[1:-1] += cv[1:-1, None, 1, None] * yv
         out[2:] += cv[1:-1, None, 2, None] * yv
         return out
+
+
+def node_normals(x: FloatArray) -> FloatArray:
+    """Unit normals (nv, nu, 3) of the grid surface ``x`` (nv, nu, 3): the cross
+    product of the central differences along u and v (one-sided at the ends),
+    the arithmetic of the compiled kernel."""
+    tu = np.empty_like(x)
+    tu[:, 1:-1] = x[:, 2:] - x[:, :-2]
+    tu[:, 0] = x[:, 1] - x[:, 0]
+    tu[:, -1] = x[:, -1] - x[:, -2]
+    tv = np.empty_like(x)
+    tv[1:-1] = x[2:] - x[:-2]
+    tv[0] = x[1] - x[0]
+    tv[-1] = x[-1] - x[-2]
+    n = np.cross(tu, tv)
+    norm = np.sqrt(np.einsum("...i,...i->...", n, n))
+    out: FloatArray = np.where(norm[..., None] > 0, n / np.maximum(norm, 1e-300)[..., None], 0.0)
+    return out
+
+
+def _normal_part(q: FloatArray, n: FloatArray) -> FloatArray:
+    """The component of ``q`` along the unit normals ``n`` (both (nv, nu, 3))."""
+    out: FloatArray = n * np.einsum("...i,...i->...", q, n)[..., None]
+    return out
 
 
 def _plate_centre(coords: FloatArray, owner: IntArray) -> FloatArray:
@@ -284,11 +330,23 @@ def _springs(
     pvc: npt.NDArray[np.bool_],
     free: npt.NDArray[np.bool_],
     m: SheetMaterial,
+    numerics: SheetNumerics,
 ) -> list[Springs]:
     """The lattice springs in colours (see the module docstring); springs
-    between two bonded nodes are left out (neither end can move)."""
+    between two bonded nodes are left out (neither end can move).
+
+    Each spring's buckling force (module docstring, *Compression*) is the sum
+    over the cells it stands for of its share of ¾·E·t times the cell's
+    critical strain π²·D/(l²·E·t): 0.375·π²·D/l per cell share, l its rest
+    length."""
     nv, nu = len(v), len(u)
     et = np.where(pvc, m.membrane_stiffness(True), m.membrane_stiffness(False))
+    rubber_d = m.bending_stiffness(False) if numerics.rubber_bending else 0.0
+    d_cell = np.where(pvc, m.bending_stiffness(True), rubber_d)
+    d_cell = d_cell * _MM2_PER_M2 * numerics.bending_scale  # kg·mm²/s²
+    if not numerics.buckling:
+        d_cell = np.full_like(d_cell, np.inf)
+    du, dv = np.diff(u), np.diff(v)
     eta = np.where(pvc, m.loss(True), m.loss(False))
     omega = 2 * np.pi * m.loss_frequency
     idx = np.arange(nv * nu).reshape(nv, nu)
@@ -307,14 +365,23 @@ def _springs(
     loss_v[:, :-1] += 0.375 * et * eta
     loss_v[:, 1:] += 0.375 * et * eta
     diag_k, diag_c = 0.375 * et, 0.375 * et * eta
+    # Buckling: 0.375·π²·D/l from each cell a spring stands for.
+    unit = 0.375 * np.pi**2 * d_cell
+    buck_u = np.zeros((nv, nu - 1))
+    buck_u[:-1] += unit / du[None, :]
+    buck_u[1:] += unit / du[None, :]
+    buck_v = np.zeros((nv - 1, nu))
+    buck_v[:, :-1] += unit / dv[:, None]
+    buck_v[:, 1:] += unit / dv[:, None]
+    buck_d = unit / np.hypot(du[None, :], dv[:, None])
     families = [
-        (idx[:, :-1], idx[:, 1:], share_u, loss_u, 1),  # colour by column parity
-        (idx[:-1, :], idx[1:, :], share_v, loss_v, 0),  # by row parity
-        (idx[:-1, :-1], idx[1:, 1:], diag_k, diag_c, 0),
-        (idx[:-1, 1:], idx[1:, :-1], diag_k, diag_c, 0),
+        (idx[:, :-1], idx[:, 1:], share_u, loss_u, buck_u, 1),  # colour by column parity
+        (idx[:-1, :], idx[1:, :], share_v, loss_v, buck_v, 0),  # by row parity
+        (idx[:-1, :-1], idx[1:, 1:], diag_k, diag_c, buck_d, 0),
+        (idx[:-1, 1:], idx[1:, :-1], diag_k, diag_c, buck_d, 0),
     ]
     out: list[Springs] = []
-    for a, b, k, c_loss, by in families:
+    for a, b, k, c_loss, buck, by in families:
         jj, ii = np.meshgrid(np.arange(a.shape[0]), np.arange(a.shape[1]), indexing="ij")
         colour = (ii if by else jj) % 2
         keep = free[a] | free[b]
@@ -328,6 +395,7 @@ def _springs(
                     rest=rest[sel],
                     stiffness=k[sel],
                     damping=c_loss[sel] / omega,
+                    buckling=np.broadcast_to(buck, k.shape)[sel],
                 )
             )
     return out

@@ -54,14 +54,21 @@ def _substeps_py(  # a kernel takes flat arrays, not objects
     h: float,
     gravity: float,
     floor: float,
+    reaction: FloatArray,
 ) -> None:
-    """``spr`` (S, 3): rest, stiffness, damping; ``spr_ab`` (S, 2); ``colours``
+    """``spr`` (S, 4): rest, stiffness, damping, buckling force; ``spr_ab`` (S, 2); ``colours``
     the start of each colour in them (plus the end); ``bend`` (2, nv, nu):
     D·A and the damping c·A per node; ``active`` (nv, nu): whether the
     5-point stencil at a node touches a free node (the others only push
     bonded nodes, which are then put on their plates); ``fractions`` (n,) how
-    far along its ramp each substep's bonded position is."""
+    far along its ramp each substep's bonded position is. ``reaction`` (N, 3)
+    receives, at the bonded nodes, the mean force the sheet exerted on them
+    over the call (kg·mm/s²): the springs' constraint forces Δλ·∇C/h², the
+    bending force, external loads and the nodes' own (and lumped) weight —
+    what the plates carry."""
     n_nodes = nv * nu
+    reaction[:, :] = 0.0
+    inv_h2 = 1.0 / (h * h)
     f = np.zeros((n_nodes, 3))
     qx = np.zeros((n_nodes, 3))
     qv = np.zeros((n_nodes, 3))
@@ -80,6 +87,11 @@ def _substeps_py(  # a kernel takes flat arrays, not objects
         f[:, :] = load
         _laplacian2(x, v, qx, qv, cu, cv, active, nv, nu)
         _bend_forces(qx, qv, f, bend, cu, cv, active, nv, nu)
+        for r in range(bonded.shape[0]):
+            p = bonded[r]
+            for c in range(3):
+                reaction[p, c] += f[p, c]
+            reaction[p, 2] -= gravity * mass[p]
         _integrate(x, v, x_prev, f, mass, w, free, h, gravity)
         frac = fractions[k]
         for r in range(bonded.shape[0]):
@@ -88,8 +100,25 @@ def _substeps_py(  # a kernel takes flat arrays, not objects
                 x[p, c] = bonded_from[r, c] + frac * (bonded_to[r, c] - bonded_from[r, c])
         for col in range(colours.shape[0] - 1):
             for s in range(colours[col], colours[col + 1]):
-                _project(x, x_prev, w, spr_ab[s, 0], spr_ab[s, 1], spr[s, 0], gam[s], inv_den[s])
+                _project(
+                    x,
+                    x_prev,
+                    w,
+                    spr_ab[s, 0],
+                    spr_ab[s, 1],
+                    spr[s, 0],
+                    gam[s],
+                    inv_den[s],
+                    spr[s, 3] * h * h,
+                    reaction,
+                    inv_h2,
+                )
         _floor_and_velocity(x, v, x_prev, free, h, floor)
+    n_sub = max(fractions.shape[0], 1)
+    for r in range(bonded.shape[0]):
+        p = bonded[r]
+        for c in range(3):
+            reaction[p, c] /= n_sub
 
 
 def _integrate(
@@ -141,8 +170,8 @@ def _laplacian2(
     nv: int,
     nu: int,
 ) -> None:
-    """qx = L·x and qv = L·v at the active nodes (the u then the v stencil,
-    the numpy path's order of additions)."""
+    """qx = n n·L·x and qv = n n·L·v at the active nodes (the u then the v
+    stencil, the numpy path's order of additions; n the node normal)."""
     for j in range(nv):
         for i in range(nu):
             p = j * nu + i
@@ -161,6 +190,32 @@ def _laplacian2(
                 for c in range(3):
                     qx[p, c] += b0 * x[p - nu, c] + b1 * x[p, c] + b2 * x[p + nu, c]
                     qv[p, c] += b0 * v[p - nu, c] + b1 * v[p, c] + b2 * v[p + nu, c]
+            _keep_normal_part(x, qx, qv, p, i, j, nv, nu)
+
+
+def _keep_normal_part(
+    x: FloatArray, qx: FloatArray, qv: FloatArray, p: int, i: int, j: int, nv: int, nu: int
+) -> None:
+    """qx[p], qv[p] ← their components along node p's unit normal (the cross
+    product of the central differences along u and v, one-sided at the ends;
+    zero where it vanishes): only that part of L·x is curvature, the rest is
+    in-plane strain (:func:`sim.physics.sheet_grid.node_normals`)."""
+    pu = p + 1 if i < nu - 1 else p
+    mu = p - 1 if i > 0 else p
+    pv = p + nu if j < nv - 1 else p
+    mv = p - nu if j > 0 else p
+    ux, uy, uz = x[pu, 0] - x[mu, 0], x[pu, 1] - x[mu, 1], x[pu, 2] - x[mu, 2]
+    vx, vy, vz = x[pv, 0] - x[mv, 0], x[pv, 1] - x[mv, 1], x[pv, 2] - x[mv, 2]
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn > 0.0:
+        nx, ny, nz = nx / nn, ny / nn, nz / nn
+    else:
+        nx, ny, nz = 0.0, 0.0, 0.0
+    a = qx[p, 0] * nx + qx[p, 1] * ny + qx[p, 2] * nz
+    b = qv[p, 0] * nx + qv[p, 1] * ny + qv[p, 2] * nz
+    qx[p, 0], qx[p, 1], qx[p, 2] = a * nx, a * ny, a * nz
+    qv[p, 0], qv[p, 1], qv[p, 2] = b * nx, b * ny, b * nz
 
 
 def _bend_forces(
@@ -208,6 +263,9 @@ def _project(
     rest: float,
     gamma: float,
     inv_den: float,
+    cap: float,
+    reaction: FloatArray,
+    inv_h2: float,
 ) -> None:
     dx, dy, dz = x[a, 0] - x[b, 0], x[a, 1] - x[b, 1], x[a, 2] - x[b, 2]
     length = np.sqrt(dx * dx + dy * dy + dz * dz)
@@ -217,8 +275,18 @@ def _project(
     ry = (x[a, 1] - x_prev[a, 1]) - (x[b, 1] - x_prev[b, 1])
     rz = (x[a, 2] - x_prev[a, 2]) - (x[b, 2] - x_prev[b, 2])
     dc = nx * rx + ny * ry + nz * rz
-    dl = (-(length - rest) - gamma * dc) * inv_den
+    dl = min((-(length - rest) - gamma * dc) * inv_den, cap)
     wa, wb = w[a] * dl, w[b] * dl
+    if w[a] == 0.0:  # bonded: the constraint force Δλ·∇C/h² lands on its plate
+        f = dl * inv_h2
+        reaction[a, 0] += nx * f
+        reaction[a, 1] += ny * f
+        reaction[a, 2] += nz * f
+    if w[b] == 0.0:
+        f = dl * inv_h2
+        reaction[b, 0] -= nx * f
+        reaction[b, 1] -= ny * f
+        reaction[b, 2] -= nz * f
     x[a, 0] += nx * wa
     x[a, 1] += ny * wa
     x[a, 2] += nz * wa
@@ -320,10 +388,11 @@ def _compile() -> tuple[Callable[..., None] | None, Callable[..., None] | None]:
     if _numba is None:
         return None, None
     jit = _numba.njit(cache=True, fastmath=False, boundscheck=False)
-    global _laplacian2, _bend_forces, _project, _inverse_bilinear, _integrate
+    global _laplacian2, _bend_forces, _project, _inverse_bilinear, _integrate, _keep_normal_part
     global _floor_and_velocity
     _integrate = jit(_integrate)
     _floor_and_velocity = jit(_floor_and_velocity)
+    _keep_normal_part = jit(_keep_normal_part)
     _laplacian2 = jit(_laplacian2)
     _bend_forces = jit(_bend_forces)
     _project = jit(_project)

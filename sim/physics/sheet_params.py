@@ -149,7 +149,14 @@ class SheetNumerics:
     ``accel_tau`` s, the low-pass on the surface acceleration an object feels
     (as in :class:`~sim.physics.Surface25D`); ``settle`` s of sagging before
     time 0; ``bending_scale`` multiplies the bending stiffness (a validation
-    switch: 0 leaves a pure membrane, to compare with the catenary)."""
+    switch: 0 leaves a pure membrane, to compare with the catenary);
+    ``buckling``: springs carry no more compression than the material they
+    stand for buckles at (:mod:`~sim.physics.sheet_grid`, *Compression*);
+    False resists compression as stiffly as tension (for comparison);
+    ``rubber_bending``: the bare rubber resists bending (its own D) and
+    compression up to its buckling load, like the laminate; False (default)
+    makes it a tension-field membrane (:mod:`~sim.physics.sheet_grid`,
+    *Bare rubber*)."""
 
     cell: float = 15.0
     substep: float = 5e-4
@@ -158,6 +165,8 @@ class SheetNumerics:
     accel_tau: float = 0.005
     settle: float = 1.0
     bending_scale: float = 1.0
+    buckling: bool = True
+    rubber_bending: bool = False
 
     def __post_init__(self) -> None:
         if not (self.cell > 0 and self.substep > 0 and self.margin >= 0 and self.settle >= 0):

@@ -7,7 +7,7 @@ simulation", SCA 2019; constraint form from Macklin, Müller & Chentanez,
 "XPBD: position-based simulation of compliant constrained dynamics", MIG 2016):
 
 1. forces — gravity on every node (and on the objects' masses lumped onto
-   the nodes under them), the linear bending force and its Kelvin–Voigt
+   the nodes under them), the bending force and its Kelvin–Voigt
    damping (:class:`~sim.physics.sheet_grid.SheetGrid`), and external loads;
    free nodes' velocities are advanced by h·f/m and their positions by h·v
    (symplectic Euler); bonded nodes are put where their plate is;
@@ -15,9 +15,17 @@ simulation", SCA 2019; constraint form from Macklin, Müller & Chentanez,
    so a colour is one vectorised Gauss–Seidel sweep), is projected once as an
    XPBD constraint C = |x_a − x_b| − rest with compliance α = 1/k and damping
    c (the spring's Kelvin–Voigt dashpot): with α̃ = α/h² and γ = c/(k·h),
-   Δλ = (−C − γ·∇C·(x − x_prev)) / ((1 + γ)(w_a + w_b) + α̃). With one
-   iteration per substep XPBD converges to the compliant dynamics as h → 0;
-   ``bench/physics_sheet.py`` shows the sag's convergence in h;
+   Δλ = (−C − γ·∇C·(x − x_prev)) / ((1 + γ)(w_a + w_b) + α̃), a compressive
+   Δλ capped at the spring's buckling load × h² (:mod:`~sim.physics.sheet_grid`,
+   *Compression*). With one iteration per substep XPBD converges to the
+   compliant dynamics as h → 0, but at h = 0.5 ms a stiff lattice is far from
+   converged: a taut strip is as stiff as m/h² lets it be (the validation
+   measures it), not as stiff as E·t says; slack sheets, where gravity and
+   geometry set the shape, are unaffected (the sag matches the catenary).
+   The force each constraint puts on a bonded node, Δλ·∇C/h², is summed
+   with the bending force, loads and weight there into
+   :attr:`SheetState.reaction` — what the plates carry (by construction the
+   sheet's whole weight at rest);
 3. floor — free nodes below the floor are put back on it and keep their
    previous plan position (a sticking, perfectly inelastic contact);
 4. velocities — v = (x − x_prev)/h.
@@ -31,7 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.physics import sheet_kernels
-from sim.physics.sheet_grid import SheetGrid
+from sim.physics.sheet_grid import SheetGrid, Springs
 
 __all__ = ["SheetState", "advance", "energies", "substep"]
 
@@ -54,6 +62,9 @@ class SheetState:
         self.extra_mass = np.zeros(n)
         self.load = np.zeros((n, 3))
         self.external = np.zeros((n, 3))
+        #: Mean force (N, 3) kg·mm/s² the sheet exerted on each bonded node over
+        #: the last :func:`advance` (zero at free nodes): what the plates carry.
+        self.reaction = np.zeros((n, 3))
         self.gravity = gravity
         self.floor = floor
         self._mass = grid.mass.ravel()
@@ -63,7 +74,7 @@ class SheetState:
         # The springs flat, colour after colour, for the compiled kernel.
         springs = [s for s in grid.springs if s.a.size]
         self._spr = np.concatenate(
-            [np.stack([s.rest, s.stiffness, s.damping], -1) for s in springs]
+            [np.stack([s.rest, s.stiffness, s.damping, s.buckling], -1) for s in springs]
         )
         self._spr_ab = np.concatenate([np.stack([s.a, s.b], -1) for s in springs]).astype(np.intp)
         self._colours = np.cumsum([0] + [s.a.size for s in springs]).astype(np.intp)
@@ -95,15 +106,20 @@ def energies(state: SheetState) -> dict[str, float]:
     }
 
 
-def substep(state: SheetState, h: float, bonded_x: FloatArray, w: FloatArray) -> None:
+def substep(
+    state: SheetState, h: float, bonded_x: FloatArray, w: FloatArray, reaction: FloatArray
+) -> None:
     """Advance ``state`` by ``h`` s with the bonded nodes going to ``bonded_x``
-    ((N_bonded, 3) mm, in flat order of the bonded nodes) and inverse masses ``w``."""
+    ((N_bonded, 3) mm, in flat order of the bonded nodes) and inverse masses
+    ``w``; add the forces on the bonded nodes to ``reaction`` (N, 3)."""
     grid = state.grid
     x, v = state.x, state.v
     shape = (grid.nv, grid.nu, 3)
-    f = grid.bending_force(x.reshape(shape)) + grid.bending_damping(v.reshape(shape))
+    f = grid.bending_forces(x.reshape(shape), v.reshape(shape))
     f = f.reshape(-1, 3) + state.load + state.external
     f[:, 2] -= state.gravity * (state._mass + state.extra_mass)
+    bonded = state._bonded_idx
+    reaction[bonded] += f[bonded]
     free = state._free_idx
     v[free] += h * f[free] * w[free, None]
     x_prev = x.copy()
@@ -112,7 +128,7 @@ def substep(state: SheetState, h: float, bonded_x: FloatArray, w: FloatArray) ->
     for spr in grid.springs:
         if spr.a.size == 0:
             continue
-        _project(x, x_prev, w, spr.a, spr.b, spr.rest, spr.stiffness, spr.damping, h)
+        _project(x, x_prev, w, spr, h, reaction)
     below = x[:, 2] < state.floor
     if below.any():
         below &= state._free
@@ -125,14 +141,13 @@ def _project(
     x: FloatArray,
     x_prev: FloatArray,
     w: FloatArray,
-    a: npt.NDArray[np.intp],
-    b: npt.NDArray[np.intp],
-    rest: FloatArray,
-    k: FloatArray,
-    c: FloatArray,
+    spr: Springs,
     h: float,
+    reaction: FloatArray,
 ) -> None:
-    """One XPBD projection of a colour of distance springs (see the module docstring)."""
+    """One XPBD projection of a colour of distance springs (see the module
+    docstring); the constraint forces Δλ·∇C/h² on bonded ends go to ``reaction``."""
+    a, b, rest, k, c = spr.a, spr.b, spr.rest, spr.stiffness, spr.damping
     xa, xb = x[a], x[b]
     d = xa - xb
     length = np.sqrt(np.einsum("ij,ij->i", d, d))
@@ -143,9 +158,14 @@ def _project(
     rel = (xa - x_prev[a]) - (xb - x_prev[b])
     dc = np.einsum("ij,ij->i", n, rel)
     dl = (-(length - rest) - gamma * dc) / ((1.0 + gamma) * (wa + wb) + alpha)
+    dl = np.minimum(dl, spr.buckling * h * h)  # a compressive force no more than buckling
     step = n * dl[:, None]
     x[a] = xa + step * wa[:, None]
     x[b] = xb - step * wb[:, None]
+    force = step / (h * h)
+    on_a, on_b = wa == 0.0, wb == 0.0
+    np.add.at(reaction, a[on_a], force[on_a])
+    np.add.at(reaction, b[on_b], -force[on_b])
 
 
 def advance(
@@ -162,8 +182,10 @@ def advance(
     the numba kernel (:mod:`sim.physics.sheet_kernels`), else numpy."""
     w = state.inverse_mass()
     if not compiled:
+        state.reaction[:] = 0.0
         for frac in fractions:
-            substep(state, h, bonded_from + frac * (bonded_to - bonded_from), w)
+            substep(state, h, bonded_from + frac * (bonded_to - bonded_from), w, state.reaction)
+        state.reaction /= max(len(fractions), 1)
         return
     g = state.grid
     sheet_kernels.run_substeps(
@@ -189,4 +211,5 @@ def advance(
         h,
         state.gravity,
         state.floor,
+        state.reaction,
     )

@@ -12,7 +12,11 @@ Each case builds a model, runs it and returns plain numbers (mm, s, ratios):
 * :func:`rolling_acceleration` — a free sphere on a plate tilted θ:
   its acceleration against 5/7·g·sin θ;
 * :func:`drop_decay` — a sphere dropped onto the middle of a strip: the
-  energy of the ball and sheet over time, for a loss factor.
+  energy of the ball and sheet over time, for a loss factor;
+* :func:`loss_tangent` — a dynamic mechanical analysis of a taut strip: one
+  plate oscillates along the strip, the force the strip puts on it (read
+  from the projection) is fitted to stiffness and damping, and the loss
+  tangent compared with the Kelvin–Voigt material's η·f/f_ref.
 """
 
 from __future__ import annotations
@@ -26,11 +30,12 @@ import numpy as np
 from sim.physics.backends import make_physics
 from sim.physics.base import SurfacePhysics
 from sim.physics.deformable import DeformableSurface
+from sim.physics.layout import PieceKind
 from sim.physics.model25d import GRAVITY
 from sim.physics.objects import object_spec
 from sim.physics.references import catenary_sag
-from sim.physics.sheet_params import SheetMaterial
-from sim.physics.sheet_solver import energies
+from sim.physics.sheet_params import SheetMaterial, SheetNumerics
+from sim.physics.sheet_solver import advance, energies
 from tilenet.geometry import ArrayGeometry
 
 __all__ = [
@@ -38,6 +43,7 @@ __all__ = [
     "array_heights",
     "catenary_reference",
     "drop_decay",
+    "loss_tangent",
     "rolling_acceleration",
     "strip_sag",
 ]
@@ -146,3 +152,84 @@ def drop_decay(
         total.append(ball_e + sum(e.values()))
         z.append(float(st.position[2]))
     return {"time": np.array(times), "energy": np.array(total), "z": np.array(z)}
+
+
+def loss_tangent(
+    frequency: float,
+    *,
+    film: bool = False,
+    prestrain: float = 0.05,
+    amplitude: float = 0.3,
+    periods: int = 6,
+    loss: float | None = None,
+) -> dict[str, float]:
+    """Dynamic mechanical analysis of a taut strip (a 1×2 whose tiles stand
+    ``prestrain`` × L farther apart than the strip's length): the east plate
+    oscillates along x by ± ``amplitude`` mm at ``frequency`` Hz; the strip's
+    force on it, F(t) = Σ of the reaction at its bonded nodes, is fitted by
+    least squares to F₀ + k′·x + c·ẋ over the last ``periods`` − 1 periods.
+
+    Returns ``stiffness`` k′ (N/m), ``damping`` c (N·s/m), the measured
+    ``loss_tangent`` c·ω/k′, the material's ``expected`` η·f/f_ref
+    (Kelvin–Voigt: the loss factor is η at the reference frequency, ∝ f) and
+    the ``static`` stiffness (N/m) from a stretch held still. ``film``: the
+    strip carries the PVC film (else bare rubber); ``loss`` sets its loss
+    factor (None: the material's)."""
+    pvc_on = {PieceKind.PLATE, PieceKind.STRIP} if film else {PieceKind.PLATE}
+    material = SheetMaterial(pvc_on=frozenset(pvc_on))
+    if loss is not None:
+        material = replace(material, rubber_loss=loss, pvc_loss=loss)
+    array = STRIP.model_copy(
+        update={"spacing": STRIP.tile.effector_width + STRIP.material_length * (1 + prestrain)}
+    )
+    sim = DeformableSurface(array, material=material, numerics=SheetNumerics(settle=0.3))
+    state, g = sim.state, sim.grid
+    bonded_idx = np.flatnonzero(~g.free)
+    east = g.tile.ravel()[bonded_idx] == 1  # rows of the east plate's bonded nodes
+    base = sim._bonded_to.copy()
+    omega = 2 * math.pi * frequency
+    dt = 1e-3
+    n_sub = max(1, math.ceil(dt / sim.substep - 1e-9))
+    h = dt / n_sub
+    fractions = np.arange(1, n_sub + 1) / n_sub
+
+    def at(offset: float) -> np.ndarray:
+        out = base.copy()
+        out[east, 0] += offset
+        return out
+
+    def force_x() -> float:
+        return float(state.reaction[bonded_idx[east], 0].sum()) * 1e-3  # mN → N
+
+    # The static stiffness: hold a small extra stretch still, compare forces.
+    def hold(offset: float, seconds: float = 0.2) -> float:
+        pos = at(offset)
+        for _ in range(round(seconds / dt)):
+            advance(state, h, pos, pos, fractions, compiled=sim._compiled)
+        return force_x()
+
+    f_minus, f_plus = hold(-amplitude), hold(amplitude)
+    static = (f_minus - f_plus) / (2 * amplitude * 1e-3)  # the strip pulls on the plate (−x)
+    steps = round(periods / frequency / dt)
+    start = round(1 / frequency / dt)
+    xs, vs, fs = [], [], []
+    for k in range(steps):
+        t0, t1 = k * dt, (k + 1) * dt
+        x0, x1 = amplitude * math.sin(omega * t0), amplitude * math.sin(omega * t1)
+        advance(state, h, at(x0), at(x1), fractions, compiled=sim._compiled)
+        if k >= start:
+            # The reaction is the mean over the step: sample the motion at its middle.
+            tm = 0.5 * (t0 + t1)
+            xs.append(amplitude * math.sin(omega * tm) * 1e-3)
+            vs.append(amplitude * omega * math.cos(omega * tm) * 1e-3)
+            fs.append(-force_x())
+    design = np.stack([np.ones(len(xs)), xs, vs], -1)
+    (_, stiffness, damping), *_ = np.linalg.lstsq(design, np.asarray(fs), rcond=None)
+    eta = material.loss(film)
+    return {
+        "stiffness": float(stiffness),
+        "damping": float(damping),
+        "loss_tangent": float(damping * omega / stiffness),
+        "expected": eta * frequency / material.loss_frequency,
+        "static": float(static),
+    }
