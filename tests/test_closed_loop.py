@@ -23,7 +23,7 @@ from sim.closed_loop import (
 )
 from sim.physics import ObjectKind, ObjectState, Surface25D
 from sim.tracking import GroundTruthTracker
-from sim.virtual_array import run_virtual
+from sim.virtual_time import run_virtual
 from tilenet.geometry import ArrayGeometry
 from tilenet.regions import RegionId, RegionPartition
 

@@ -42,15 +42,15 @@ def test_passing_run_prints_a_line_per_case_and_writes_junit(
     assert code == 0, out
     assert "sim://1x1 (virtual time)" in out
     lines = [line for line in out.splitlines() if line[:4] in ("PASS", "FAIL", "SKIP", "ERRO")]
-    assert len(lines) == 23
+    assert len(lines) == 24
     bad_crc = next(line for line in lines if "framing.bad_crc" in line)
     assert bad_crc.startswith("PASS")
     assert "§" in bad_crc
     assert sum(line.startswith("SKIP") for line in lines) == 3  # multi-tile cases on a 1×1
-    assert "20 passed, 0 failed, 0 errors, 3 skipped on a 1×1 endpoint" in out
+    assert "21 passed, 0 failed, 0 errors, 3 skipped on a 1×1 endpoint" in out
     root = ET.parse(junit).getroot()
     assert root.tag == "testsuite"
-    assert root.get("tests") == "23"
+    assert root.get("tests") == "24"
     assert root.get("failures") == "0"
     assert root.get("skipped") == "3"
     case = root.find("testcase[@name='framing.bad_crc']")
@@ -94,11 +94,14 @@ def test_list_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
         assert message in capsys.readouterr().err
 
 
-def test_unopenable_port_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["conformance", "--port", "/dev/tilenet-missing", "-k", "messages.ping"]) == 1
-    out = capsys.readouterr().out
-    assert out.count("ERROR") >= 1
-    assert "cannot open /dev/tilenet-missing" in out
+def test_unopenable_port_is_one_line_and_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
+    # Issue 12: one line saying the port cannot be opened, with the link error's exit
+    # code (3, apps.exit_codes), not one ERROR line per case repeating it.
+    assert main(["conformance", "--port", "/dev/tilenet-missing"]) == 3
+    out, err = capsys.readouterr()
+    assert "ERROR" not in out
+    assert err.count("\n") == 1
+    assert err.startswith("tilenet conformance: error: cannot open /dev/tilenet-missing")
 
 
 def test_runner_works_without_pytest() -> None:

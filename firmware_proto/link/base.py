@@ -3,13 +3,13 @@
 A Link moves bytes, not messages: framing errors are judged by the sans-I/O
 :class:`firmware_proto.Decoder`, which callers feed with what :meth:`Link.receive`
 returns. This keeps one authority for errors and counters whatever the transport
-(serial device, pseudo-terminal, ``socket://``, the simulator's ``sim://``).
+(serial device, pseudo-terminal, ``socket://``, ``unix://``, the simulator's ``sim://``).
 
 Contract
 --------
 * :meth:`send` writes one whole encoded frame (delimiter included) and returns once
   the bytes are handed to the transport. Frames from concurrent senders are never
-  interleaved.
+  interleaved, and leave in the order their ``send`` calls started.
 * :meth:`receive` returns the next chunk of received bytes that ends with the
   0x00 delimiter — normally exactly one frame. If more than ``max_frame`` bytes
   arrive without a delimiter the accumulated bytes are returned as they are
@@ -23,6 +23,15 @@ Contract
   (a frame cut off by the failure) is not returned as a chunk — it would merge with
   the first frame after a reconnection — but handed over in
   :attr:`LinkBroken.pending`.
+
+Who implements it
+-----------------
+A transport backend subclasses :class:`firmware_proto.link.transport.TransportLink`,
+which implements this contract once (receive over the chunk buffer, the closed and
+broken states); a backend supplies only write and release, and reports bytes-arrived
+and lost. Wrappers that delegate to another Link (re-connection, the ``sim://``
+array's host link) implement the four methods directly. Every backend runs the one
+contract suite, :func:`firmware_proto.link.testing.check_link`.
 
 Error tree
 ----------
@@ -120,7 +129,11 @@ class LinkBroken(LinkError):
 
 
 class Link(abc.ABC):
-    """A bidirectional frame-carrying byte stream. See the module docstring."""
+    """A bidirectional frame-carrying byte stream: the interface every user holds.
+
+    See the module docstring for the contract; backends subclass
+    :class:`~firmware_proto.link.transport.TransportLink` rather than this.
+    """
 
     url: str
     max_frame: int = MAX_FRAME_WIRE_BYTES
