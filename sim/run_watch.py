@@ -21,7 +21,7 @@ from sim.physics import ObjectId, SurfacePhysics
 from sim.surface_loop import SurfaceLoop
 from sim.tracking import GroundTruthTracker
 from sim.virtual_array import VirtualArray
-from tilenet.control import Controller
+from tilenet.control import ObjectController
 from tilenet.coordinator import Coordinator, EventSink, Recorder
 
 __all__ = ["RunParts", "RunWatcher", "WatchedObject"]
@@ -61,7 +61,7 @@ class RunParts:
     events: EventSink
     recorder: Recorder
     session: HostSession
-    controllers: Mapping[str, Controller]
+    controllers: Mapping[str, ObjectController]
     objects: Sequence[WatchedObject]
     pose_rate_hz: float
     tracker_hz: float
