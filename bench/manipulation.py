@@ -5,6 +5,8 @@
     python bench/manipulation.py --only cube --phi-meaning plate_tilt
     python bench/manipulation.py --physics mujoco --quick --only cube   # the [mujoco] extra
     python bench/manipulation.py --ray auto                 # on the Ray cluster of this machine
+    python bench/manipulation.py --physics sheet --phi-meaning plate_tilt   # the deformable sheet
+    python bench/manipulation.py --speed                    # closed-loop speed, sheet vs 2.5D
 
 The runs are the sweep ``bench/manipulation.toml`` (:mod:`sim.sweep`, the same
 engine as ``tilenet sweep``): a local process pool (``--workers``) or Ray
@@ -42,6 +44,17 @@ tetrahedron tasks among three candidates (φ_max 0.25 with kd 0.002 let sliders
 overshoot off the tile: 25/32; these: 31/32), so they are tuned, not predicted;
 they are now the controller's defaults (``tilenet.control.CentringGains``).
 
+Controllers: every object gets the one of its class
+(:func:`tilenet.control.controller_name_for`): the paper's machine for the
+sliders, the rolling controller (:mod:`tilenet.control.rolling`) for the
+sphere; the table names it.
+
+``--speed`` instead measures the closed loop's speed: 10 simulated seconds of
+the puck's tile cycle on 2×2 and of the cube crossing a 4×4, each under the
+2.5D model and the sheet, one after the other in this process: simulated
+seconds per wall second and per CPU second (this process), with the load
+average; the ratios sheet/2.5D are from the same run (``manipulation_speed.json``).
+
 Writes ``manipulation.json`` (every run, without trajectories),
 ``manipulation.md`` (the table) and one trajectory figure per task and φ
 reading into ``--out``/``manipulation/``. Prints the table. Figures are
@@ -61,6 +74,7 @@ from typing import Any
 
 from sim.physics.backends import PHYSICS_BACKENDS, backend_available
 from sim.sweep import EngineError, Job, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
+from tilenet.control import controller_name_for
 from tilenet.geometry import ArrayGeometry
 from tilenet.regions import RegionPartition
 
@@ -113,6 +127,7 @@ def result_row(record: dict[str, Any]) -> dict[str, Any]:
         "task": params["task"],
         "label": label,
         "phi_meaning": res["phi_meaning"],
+        "controller": controller_name_for(str(params["object"]), params.get("controller_name")),
         "reached": res["reached"],
         "legs_reached": res["legs_reached"],
         "legs": res["legs"],
@@ -133,9 +148,9 @@ def result_row(record: dict[str, Any]) -> dict[str, Any]:
 
 def table(results: list[dict[str, Any]]) -> str:
     rows = [
-        "| object / task | φ reading | runs | successes | median time (s) | "
+        "| object / task | φ reading | controller | runs | successes | median time (s) | "
         "wall per run (s) | how failures ended |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     order = {t: i for i, t in enumerate(TASKS)}
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -158,7 +173,8 @@ def table(results: list[dict[str, Any]]) -> str:
         ]
         how = ", ".join(sorted(set(fails), key=fails.index)) if fails else "—"
         rows.append(
-            f"| {_TASK_NAMES[task]} | {meaning} | {len(rs)} | {len(ok)} | {med} "
+            f"| {_TASK_NAMES[task]} | {meaning} | {rs[0].get('controller', '?')} "
+            f"| {len(rs)} | {len(ok)} | {med} "
             f"| {wall:.1f} | {how} |"
         )
     return "\n".join(rows)
@@ -232,7 +248,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="HZ",
         help="how often the physics reads the motors' poses (100 Hz)",
     )
+    ap.add_argument(
+        "--speed", action="store_true", help="measure closed-loop speed (sheet vs 2.5D) only"
+    )
     args = ap.parse_args(argv)
+    if args.speed:
+        return speed(args.out)
     if not backend_available(args.physics):
         ap.error(
             f"physics backend {args.physics!r} is not installed: pip install 'tilenet[mujoco]'"
@@ -283,6 +304,81 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(md)
     print(f"\n{len(results)} runs in {total:.0f} s wall; figures: {', '.join(map(str, figs))}")
     return 1 if report.errors else 0
+
+
+def _speed_spec(rows: int, physics: str) -> Any:
+    from sim.closed_loop import SimRunSpec, cycle_targets
+    from sim.physics import ObjectKind
+    from tilenet.control import load_controller_config
+
+    cfg = load_controller_config(SIM_CONFIG_FILE)
+    if rows == 2:
+        part = RegionPartition(ArrayGeometry(rows=2, cols=2))
+        targets = tuple(cycle_targets(part, "tiles", 1))
+        obj, start = ObjectKind.PUCK, targets[-1]
+    else:
+        obj, start, targets = ObjectKind.CUBE, (-391.5, 391.5), ((411.5, -371.5),)
+    return SimRunSpec(
+        rows=rows,
+        cols=rows,
+        object=obj,
+        start=start,
+        targets=targets,
+        physics=physics,
+        phi_meaning="plate_tilt",
+        controller=cfg,
+        timeout_s=SPEED_SIM_S,
+        noise_mm=0.3,
+        latency_s=0.01,
+    )
+
+
+#: Simulated seconds per speed run (every run times out: none reaches its goal in it).
+SPEED_SIM_S = 10.0
+
+
+def speed(out: Path) -> int:
+    """The ``--speed`` runs (module docstring); prints and writes ``manipulation_speed.json``."""
+    import logging
+    import os
+
+    import structlog
+
+    from sim.closed_loop import simulate
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
+    rows_out: list[dict[str, Any]] = []
+    for rows in (2, 4):
+        for physics in ("25d", "sheet"):
+            load0 = os.getloadavg()[0]
+            cpu0, wall0 = time.process_time(), time.perf_counter()
+            res = simulate(_speed_spec(rows, physics))
+            cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+            row = {
+                "array": f"{rows}x{rows}",
+                "physics": physics,
+                "sim_s": res.time_s,
+                "wall_s": wall,
+                "cpu_s": cpu,
+                "sim_per_wall": res.time_s / wall,
+                "sim_per_cpu": res.time_s / cpu,
+                "load_before": load0,
+                "load_after": os.getloadavg()[0],
+            }
+            rows_out.append(row)
+            print(
+                f"{row['array']} {physics:<6} {res.time_s:5.1f} sim s in {wall:6.1f} wall s "
+                f"({row['sim_per_wall']:.2f}×) / {cpu:6.1f} CPU s ({row['sim_per_cpu']:.2f}×), "
+                f"load {load0:.1f} → {row['load_after']:.1f}",
+                flush=True,
+            )
+    for shape in ("2x2", "4x4"):
+        a, b = (r for r in rows_out if r["array"] == shape)
+        ratio = (b["cpu_s"] / b["sim_s"]) / (a["cpu_s"] / a["sim_s"])
+        print(f"{shape}: sheet / 2.5D CPU per simulated s = {ratio:.1f}×")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "manipulation_speed.json").write_text(json.dumps(rows_out, indent=1))
+    return 0
 
 
 if __name__ == "__main__":

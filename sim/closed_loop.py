@@ -37,7 +37,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -135,8 +135,12 @@ class SimRunSpec:
     task: str = "point-to-point"
     #: Contact parameters replacing the object's defaults (friction, rolling resistance).
     object_params: ObjectSpec | None = None
-    #: The controller by name (entry point group ``tilenet.controllers``; None: "paper").
+    #: The controller by name (entry point group ``tilenet.controllers``; None: by
+    #: the object's class, :func:`tilenet.control.controller_name_for`).
     controller_name: str | None = None
+    #: Keyword options of the physics backend's constructor (e.g. the sheet's
+    #: ``material``, :class:`sim.physics.sheet_params.SheetMaterial`).
+    physics_options: Mapping[str, Any] = field(default_factory=dict)
 
     def geometry(self) -> ArrayGeometry:
         geom = self.array or ArrayGeometry()
@@ -365,7 +369,7 @@ async def run_closed_loop(
     base = va_config or VirtualArrayConfig()
     va = VirtualArray(spec.rows, spec.cols, replace(base, array=geom, seed=spec.seed))
     if physics is None:
-        physics = make_physics(spec.physics, geom, seed=spec.seed)
+        physics = make_physics(spec.physics, geom, seed=spec.seed, **spec.physics_options)
     physics.place_object(spec.object, *spec.start, spec=spec.object_params)
     surface, tracker = _couple(spec, va, physics)
     log = io.StringIO()

@@ -7,15 +7,17 @@ A package adds a controller by declaring an entry point whose value is a
 
     # pyproject.toml of the package
     [project.entry-points."tilenet.controllers"]
-    rolling = "mypkg.rolling:make_controller"
+    mine = "mypkg.mine:make_controller"
 
 The name is then valid wherever a controller is chosen: ``controller =
-"rolling"`` for one object of a task file, or ``[controllers] sphere =
-"rolling"`` for every object of a kind (:func:`controller_name_for`). A name
+"mine"`` for one object of a task file, or ``[controllers] cube =
+"mine"`` for every object of a kind (:func:`controller_name_for`). A name
 of the form ``module:attribute`` is imported directly (for a controller not
-installed as a package). tilenet registers its own, ``paper`` (the paper's
-state machine, :func:`paper_controller`), under the same group; it is also
-known without the entry point, so a source checkout works uninstalled.
+installed as a package). tilenet registers its own under the same group,
+``paper`` (the paper's state machine, :func:`paper_controller`) and
+``rolling`` (:mod:`tilenet.control.rolling`, what an object of a rolling kind,
+:data:`ROLLING_KINDS`, gets unless told otherwise); both are also known
+without the entry point, so a source checkout works uninstalled.
 
 Errors: :class:`UnknownControllerError` (a name nobody declared, listing those
 that are), :class:`ControllerLoadError` (declared, but its factory cannot be
@@ -36,6 +38,8 @@ from tilenet.control.state_machine import Controller
 __all__ = [
     "DEFAULT_CONTROLLER",
     "ENTRY_POINT_GROUP",
+    "ROLLING_CONTROLLER",
+    "ROLLING_KINDS",
     "ControllerLoadError",
     "UnknownControllerError",
     "available_controllers",
@@ -49,6 +53,11 @@ __all__ = [
 ENTRY_POINT_GROUP = "tilenet.controllers"
 #: The controller every object gets unless told otherwise.
 DEFAULT_CONTROLLER = "paper"
+#: The controller for an object that rolls (:mod:`tilenet.control.rolling`).
+ROLLING_CONTROLLER = "rolling"
+#: Object kinds that roll rather than slide: by default they get
+#: :data:`ROLLING_CONTROLLER` (:func:`controller_name_for`).
+ROLLING_KINDS: frozenset[str] = frozenset({"sphere"})
 
 
 def paper_controller(context: ControllerContext) -> Controller:
@@ -78,9 +87,21 @@ class ControllerLoadError(ValueError):
         super().__init__(f"controller {name!r} cannot be used: {reason}")
 
 
+def _rolling_controller(context: ControllerContext) -> ObjectController:
+    from tilenet.control.rolling import rolling_controller
+
+    return rolling_controller(context)
+
+
+_BUILT_IN: dict[str, tuple[ControllerFactory, str]] = {
+    DEFAULT_CONTROLLER: (paper_controller, f"{__name__}:paper_controller"),
+    ROLLING_CONTROLLER: (_rolling_controller, "tilenet.control.rolling:rolling_controller"),
+}
+
+
 def available_controllers() -> dict[str, str]:
     """Every known controller name → where its factory lives (``module:attribute``)."""
-    found = {DEFAULT_CONTROLLER: f"{__name__}:paper_controller"}
+    found = {name: where for name, (_, where) in _BUILT_IN.items()}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         found.setdefault(ep.name, ep.value)
     return found
@@ -88,8 +109,8 @@ def available_controllers() -> dict[str, str]:
 
 def controller_factory(name: str) -> ControllerFactory:
     """The factory registered as ``name`` (see the module docstring)."""
-    if name == DEFAULT_CONTROLLER:
-        return paper_controller
+    if name in _BUILT_IN:
+        return _BUILT_IN[name][0]
     matches = [ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name == name]
     try:
         if matches:
@@ -112,11 +133,14 @@ def controller_name_for(
     kind: str, name: str | None = None, by_kind: Mapping[str, str] | None = None
 ) -> str:
     """The controller an object of ``kind`` gets: its own ``name`` if given, else
-    ``by_kind[kind]``, else ``by_kind["default"]``, else :data:`DEFAULT_CONTROLLER`."""
+    ``by_kind[kind]``, else ``by_kind["default"]``, else by its class:
+    :data:`ROLLING_CONTROLLER` for a kind in :data:`ROLLING_KINDS`,
+    :data:`DEFAULT_CONTROLLER` (the paper's) for a slider."""
     if name:
         return name
     table = by_kind or {}
-    return table.get(kind) or table.get("default") or DEFAULT_CONTROLLER
+    by_class = ROLLING_CONTROLLER if kind in ROLLING_KINDS else DEFAULT_CONTROLLER
+    return table.get(kind) or table.get("default") or by_class
 
 
 def make_controller(context: ControllerContext, name: str | None = None) -> ObjectController:
