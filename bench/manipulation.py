@@ -76,7 +76,7 @@ from sim.physics.backends import PHYSICS_BACKENDS, backend_available
 from sim.sweep import EngineError, Job, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
 from tilenet.control import controller_name_for
 from tilenet.geometry import ArrayGeometry
-from tilenet.regions import RegionPartition
+from tilenet.regions import RegionId, RegionPartition
 
 #: The runs of this bench (tasks, starts, seeds, controller settings): a sweep file.
 SWEEP_FILE = Path(__file__).with_suffix(".toml")
@@ -192,6 +192,41 @@ _TASK_NAMES = {
 }
 
 
+def centre_drift(result: dict[str, Any]) -> dict[str, float] | None:
+    """The object's drift along the strips it passed through: for every
+    trajectory sample inside a strip, its offset (mm) from the strip's middle
+    along the strip, positive toward the array's centre (the paper's Fig. 8
+    shows the puck drifting that way). Mean, and the share of samples on the
+    centre's side; None without a strip sample."""
+    import math
+
+    from tilenet.regions import RegionKind
+
+    n = result["rows"]
+    part = RegionPartition(ArrayGeometry(rows=n, cols=n))
+    x0, x1, y0, y1 = part.outline
+    mid = ((x0 + x1) / 2, (y0 + y1) / 2)
+    offsets: list[float] = []
+    for x, y in result["trajectory_xy"]:
+        rid = part.region_at(x, y)
+        if rid is None or rid.kind is not RegionKind.INTER_TILE:
+            continue
+        (ax, ay), (bx, by) = (part.region(RegionId.tile(*t)).centre for t in rid.tiles)
+        ux, uy = by - ay, -(bx - ax)  # along the strip
+        norm = math.hypot(ux, uy)
+        cx, cy = part.region(rid).centre
+        if ux * (mid[0] - cx) + uy * (mid[1] - cy) < 0:
+            ux, uy = -ux, -uy
+        offsets.append(((x - cx) * ux + (y - cy) * uy) / norm)
+    if not offsets:
+        return None
+    return {
+        "mean_mm": statistics.fmean(offsets),
+        "toward_centre": sum(o > 0 for o in offsets) / len(offsets),
+        "samples": float(len(offsets)),
+    }
+
+
 def figures(results: list[dict[str, Any]], folder: Path) -> list[Path]:
     import numpy as np
 
@@ -249,6 +284,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="how often the physics reads the motors' poses (100 Hz)",
     )
     ap.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds allowed per run, replacing each task's own",
+    )
+    ap.add_argument(
         "--speed", action="store_true", help="measure closed-loop speed (sheet vs 2.5D) only"
     )
     args = ap.parse_args(argv)
@@ -258,7 +300,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(
             f"physics backend {args.physics!r} is not installed: pip install 'tilenet[mujoco]'"
         )
-    overrides = {"physics": args.physics, "pose_rate_hz": args.pose_rate}
+    overrides: dict[str, Any] = {"physics": args.physics, "pose_rate_hz": args.pose_rate}
+    if args.timeout is not None:
+        overrides["timeout_s"] = args.timeout
     todo = jobs(
         args.only or TASKS, args.phi_meaning or MEANINGS, quick=args.quick, overrides=overrides
     )
@@ -297,6 +341,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     folder.mkdir(parents=True, exist_ok=True)
     figs = figures(results, folder)
     md = table(results)
+    for r in results:
+        if r["task"].startswith("puck"):
+            r["centre_drift"] = centre_drift(r)
+            if r["centre_drift"]:
+                d = r["centre_drift"]
+                print(
+                    f"drift {r['task']} {r['label']}: {d['mean_mm']:+.1f} mm along the strips "
+                    f"(+ = toward the centre), {100 * d['toward_centre']:.0f} % of "
+                    f"{d['samples']:.0f} samples on the centre's side"
+                )
     slim = [{k: v for k, v in r.items() if k != "trajectory_xy"} for r in results]
     (args.out / f"{name}.json").write_text(json.dumps({"wall_s": total, "runs": slim}, indent=1))
     (args.out / f"{name}.md").write_text(md + "\n")

@@ -1,6 +1,7 @@
 """Robustness of the two headline tasks over the uncertain physical parameters.
 
     python bench/physics_robustness.py --out out/bench            # sheet, 1 lap per run
+    python bench/physics_robustness.py --legs 2 --no-nominal  # the shortest pass
     python bench/physics_robustness.py --laps 3 --physics 25d
 
 Issue 10, point 4: a claim such as "the sphere cycles through the material"
@@ -102,12 +103,16 @@ def _varied(kind: ObjectKind, parameter: str, value: float) -> dict[str, Any]:
     return {"physics_options": {"material": material}}
 
 
-def cases(physics: str, laps: int) -> list[Case]:
+def cases(physics: str, laps: int, legs: int | None = None, *, nominal: bool = True) -> list[Case]:
+    """Every run: each task at the nominal parameters (unless not ``nominal``)
+    and at both ends of each band, ``laps`` laps or only the first ``legs`` legs."""
     part = RegionPartition(ArrayGeometry(rows=2, cols=2))
     base_cfg = load_controller_config(SIM_CONFIG_FILE)
     out: list[Case] = []
     for name, kind, cycle, per_lap_s in TASKS:
         targets = tuple(cycle_targets(part, cycle, laps))  # type: ignore[arg-type]
+        if legs is not None:
+            targets = targets[:legs]
         cfg = base_cfg
         if cycle == "material":
             weights = PlanningWeights(transition=TransitionWeights(inter_tile_to_tile=5.0))
@@ -119,12 +124,13 @@ def cases(physics: str, laps: int) -> list[Case]:
             physics=physics,
             phi_meaning="plate_tilt",
             controller=cfg,
-            timeout_s=per_lap_s * laps,
+            timeout_s=per_lap_s * len(targets) / 4,
             noise_mm=NOISE_MM,
             latency_s=LATENCY_S,
-            task=f"{name} ×{laps}",
+            task=f"{name}, {len(targets)} legs",
         )
-        out.append(Case(name, "nominal", None, base))
+        if nominal:
+            out.append(Case(name, "nominal", None, base))
         for parameter, band in BANDS.items():
             if parameter == "rolling_resistance" and kind is not ObjectKind.SPHERE:
                 continue
@@ -181,11 +187,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/bench"))
     ap.add_argument("--physics", choices=("sheet", "25d"), default="sheet")
     ap.add_argument("--laps", type=int, default=1, help="laps per run (1)")
+    ap.add_argument("--legs", type=int, default=None, help="only the first N legs of the laps")
+    ap.add_argument(
+        "--no-nominal", action="store_true", help="skip the nominal runs (the bench has them)"
+    )
     ap.add_argument("--workers", type=int, default=2, help="parallel processes (2)")
     args = ap.parse_args(argv)
-    if args.laps < 1 or args.workers < 1:
-        ap.error("--laps and --workers must be at least 1")
-    todo = cases(args.physics, args.laps)
+    if args.laps < 1 or args.workers < 1 or (args.legs is not None and args.legs < 1):
+        ap.error("--laps, --legs and --workers must be at least 1")
+    todo = cases(args.physics, args.laps, args.legs, nominal=not args.no_nominal)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with (
@@ -207,12 +217,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     total = time.perf_counter() - t0
     md = table(rows)
     args.out.mkdir(parents=True, exist_ok=True)
-    meta = {"physics": args.physics, "laps": args.laps, "wall_s": total, "bands": BANDS}
+    meta = {
+        "physics": args.physics,
+        "laps": args.laps,
+        "legs": args.legs,
+        "wall_s": total,
+        "bands": BANDS,
+    }
     (args.out / "physics_robustness.json").write_text(json.dumps({**meta, "runs": rows}, indent=1))
     (args.out / "physics_robustness.md").write_text(md + "\n")
     print()
     print(md)
-    print(f"\n{len(rows)} runs in {total:.0f} s wall ({args.physics}, {args.laps} lap(s) each)")
+    print(f"\n{len(rows)} runs in {total:.0f} s wall ({args.physics}, {todo[0].spec.task})")
     return 0
 
 

@@ -11,34 +11,51 @@ ball rolling down into that chute runs the length of the strip and off its
 open end before the 0.5 s dwell confirms the entry (docs/results.md). So this
 controller keeps the paper's state machine (:class:`Controller`: dwell,
 route, centring, stuck → vibrate, reached) and replaces the moves a ball
-cannot survive:
+cannot survive. Every plate tilt here is the plate's slope ("down toward" a
+direction), whatever the pose table's φ reading:
 
-* **centre C → strip S** (*drive*): S's two tiles go down to
-  :attr:`RollingGains.drive_r_mm` and tilt their plates down toward C by
-  :attr:`~RollingGains.drive_brake_rad` — the strip is lower than the
-  centre's rim, so the ball leaves the bowl, but rises toward its open end,
-  so the ball climbs, stops inside and stays (the centre's own slope holds
-  it against the strip's); C's two other tiles tilt down away from C by
-  :attr:`~RollingGains.drive_push_rad`, raising their inner corners, which
-  tips the floor of the bowl toward S;
-* **strip S → centre C** (*return*): S's two tiles at the neutral height tilt
-  down toward C by :attr:`~RollingGains.return_rad` — the collaborative tilt
-  of the two adjoining tiles — and the ball rolls back into the bowl, which
-  catches it (the slack centre square hangs 20 mm below the strips);
+* **strip S → centre C** (*return*): each of C's four tiles slopes down along
+  its diagonal toward C's middle by :attr:`RollingGains.return_rad` — a
+  funnel: the two tiles of S tip the ball back toward the centre (the
+  collaborative tilt of the two adjoining tiles) and the two far tiles raise
+  the far strips' open ends, so a ball that drops into the centre's bowl
+  rolls to and fro and comes to rest there instead of running out the far
+  side (on the simulated sheet the bare rubber of the centre hangs as a bowl
+  the ball sinks ~50 mm into);
+* **centre C → strip S** (*drive*): S's two tiles go down toward
+  :attr:`~RollingGains.drive_r_mm` sloping down toward C by
+  :attr:`~RollingGains.drive_brake_rad` (the strip is below the bowl's rim
+  but rises to its open end, so the ball climbs into it and stops), C's two
+  other tiles slope down toward S by :attr:`~RollingGains.drive_push_rad`;
+  the drive grows from nothing over :attr:`~RollingGains.drive_ramp_s`, so
+  the ball leaves at the least push that moves it, and after
+  :attr:`~RollingGains.stuck_s` the paper's 10 Hz vibration (about the full
+  drive) shakes it out of its dimple;
+* **tile → strip**: both of the strip's tiles slope down toward it (a V,
+  :attr:`~RollingGains.trough_rad`) and along it toward the array's middle
+  (:attr:`~RollingGains.trough_hold_rad`), ramped;
+* **strip → tile**: the receiving tile goes down toward
+  :attr:`~RollingGains.climb_r_mm` sloping gently back toward the strip, the
+  strip's other tile pushes toward it, ramped;
 * **on a tile** (centring and positioning): a ball on a tilted plate
   accelerates at 5/7·g·sin θ with no friction to stop it, and the tile takes
-  ~0.3 s to change its tilt (the paper's acceleration limit), so the paper's
-  PID (gains for sliders that stick until the tilt passes their friction
-  angle) throws it; here a PD acts on the ball's position predicted
-  :attr:`~RollingGains.lookahead_s` ahead, with a small tilt limit.
+  ~0.3 s to change its tilt, so the paper's PID (gains for sliders that stick
+  until the tilt passes their friction angle) throws it; here a PD acts on the
+  ball's position predicted :attr:`~RollingGains.lookahead_s` ahead, with a
+  small tilt limit.
 
-Tile ↔ strip moves keep the paper's table. Region costs (the controller's
-planner): entering a tile from the material costs
+Its own dwell (:meth:`RollingController.dwell_s`): a ball does not stop in a
+strip, so entering one counts after :attr:`~RollingGains.strip_dwell_s`.
+Region costs (its planner): entering a tile from the material costs
 :attr:`~RollingGains.tile_entry_cost` × its distance, so routes stay in the
-material. The gains are this controller's choices, not physics: they were
-chosen on the simulated sheet (:mod:`sim.physics.deformable`) with
-``bench/manipulation.py`` (docs/results.md says how) and need checking on
-the real array.
+material, where the paper's ball went. Chosen per object class:
+:func:`tilenet.control.controller_name_for` gives it to the kinds in
+:data:`tilenet.control.registry.ROLLING_KINDS` (the sphere).
+
+The gains are this controller's choices, not physics, picked on the simulated
+sheet (:mod:`sim.physics.deformable`) in three one-lap trials of the sphere's
+material cycle (docs/results.md lists them) and to be checked on the real
+array; the physical parameters were not touched.
 
 Frames and units: array frame (x east, y north), mm, rad, s. Plate tilts
 here are the plate's slope; the wire's φ (polar angle of O_E) is half of
