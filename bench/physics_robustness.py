@@ -191,11 +191,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--no-nominal", action="store_true", help="skip the nominal runs (the bench has them)"
     )
+    ap.add_argument(
+        "--only",
+        action="append",
+        choices=[*BANDS, "nominal"],
+        default=None,
+        help="only these parameters, in this order (default: all)",
+    )
+    ap.add_argument(
+        "--sphere-first", action="store_true", help="the sphere's runs before the puck's"
+    )
     ap.add_argument("--workers", type=int, default=2, help="parallel processes (2)")
     args = ap.parse_args(argv)
     if args.laps < 1 or args.workers < 1 or (args.legs is not None and args.legs < 1):
         ap.error("--laps, --legs and --workers must be at least 1")
     todo = cases(args.physics, args.laps, args.legs, nominal=not args.no_nominal)
+    if args.only:
+        todo = sorted(
+            (c for c in todo if c.parameter in args.only),
+            key=lambda c: args.only.index(c.parameter),
+        )
+    if args.sphere_first:
+        todo.sort(key=lambda c: c.spec.object is not ObjectKind.SPHERE)
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with (
