@@ -49,7 +49,8 @@ Controllers: every object gets the one of its class
 sliders, the rolling controller (:mod:`tilenet.control.rolling`) for the
 sphere; the table names it.
 
-``--speed`` instead measures the closed loop's speed: 10 simulated seconds of
+``--speed`` instead measures the closed loop's speed (after loading the
+sheet's compiled kernels, which would otherwise count): 10 simulated seconds of
 the puck's tile cycle on 2×2 and of the cube crossing a 4×4, each under the
 2.5D model and the sheet, one after the other in this process: simulated
 seconds per wall second and per CPU second (this process), with the load
@@ -401,6 +402,10 @@ def speed(out: Path) -> int:
     from sim.closed_loop import simulate
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.CRITICAL))
+    # Warm up: load (or compile) the sheet's numba kernels before any clock starts.
+    from sim.physics.backends import make_physics
+
+    make_physics("sheet", ArrayGeometry(rows=2, cols=2)).step(1e-3)
     rows_out: list[dict[str, Any]] = []
     for rows in (2, 4):
         for physics in ("25d", "sheet"):
