@@ -32,11 +32,19 @@ CLAUSES: dict[str, str] = {
     "enumeration": "§7.4",
     "states.estop": "§8.1",  # with §8.3 (latched until Resume)
     "states.watchdog": "§8.2",  # with §8.3
+    "states.motor_faults": "§8.6",  # InjectMotorFault §8.6.4
     "forwarding.unicast": "§9.1",
     "forwarding.broadcast": "§9.2",  # with §7.1 (never answered), §9.3 (never sent back)
     "forwarding.failover": "§9.1",  # 9.1.2 fail-over; LinkDisable §9.4
     "reliability.duplicate": "§11.2",
     "state.stream": "§1.3",  # stream rate capped by the link budget; StreamState §7.1
+    "messages.body": "§6.1",  # bad_body; the canonical msgpack set
+    "motion.vibrate": "§7.2",
+    "motion.strain": "§7.2",  # the tile's edge-neighbour check; geometry §7.2.1
+    "states.hold": "§8.1",
+    "config.ranges": "§10",
+    "calibration": "§10",
+    "forwarding.drops": "§9.1",  # 9.1.2 HOP_LIMIT / NO_ROUTE, 9.1.4 nacked and counted
 }
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import re
 from collections.abc import AsyncIterator, Awaitable, Callable, Mapping
@@ -51,6 +52,9 @@ __all__ = [
 COUNT_RAD: float = 2 * math.pi / ENCODER_COUNTS
 #: The neutral pose (δ rad, φ rad, r mm), array frame: docs/protocol.md States.
 NEUTRAL: tuple[float, float, float] = (0.0, 0.0, 90.0)
+
+#: Least first reply timeout of the set-up's requests, s (not judged; see Endpoint.prepare).
+SETUP_MIN_TIMEOUT_S = 0.25
 
 #: Joint tolerance of "at its target": 2 encoder counts, rad.
 REST_TOL_RAD: float = 2 * COUNT_RAD
@@ -137,6 +141,9 @@ class Endpoint:
         self._disabled: list[tuple[int, int]] = []
         #: Tiles that sent the host an unsolicited NeighbourReport during setup.
         self.setup_reporters: set[int] = set()
+        #: (rows, cols) learned at set-up (:meth:`prepare`) and told the tiles in every
+        #: later Enumerate; None until then (Enumerate then says 0 × 0, unknown).
+        self.shape: tuple[int, int] | None = None
 
     # -- identity --------------------------------------------------------------------------
     @property
@@ -243,10 +250,12 @@ class Endpoint:
 
     # -- setup and restoration ----------------------------------------------------------------
     async def enumerate(self) -> m.Ack:
-        """Enumerate from the USB tile: it becomes ``options.root``; the rest follow."""
+        """Enumerate from the USB tile under a fresh epoch: it becomes ``options.root``;
+        every other tile takes a new assignment and reports it (§7.4.4)."""
         row, col, yaw = self.options.root
-        rows, cols = self.options.expected_grid or (0, 0)
-        ack = await self.session.command(m.Enumerate(row, col, yaw, rows, cols), dst=LOCAL)
+        rows, cols = self.shape or (0, 0)
+        body = m.Enumerate(row, col, yaw, rows, cols, epoch=self.session.new_epoch())
+        ack = await self.session.command(body, dst=LOCAL)
         self.session.root = tile_address(row, col)
         return ack
 
@@ -311,6 +320,75 @@ class Endpoint:
                 )
             await asyncio.sleep(0.05)
 
+    async def prepare(self) -> Topology:
+        """Bring the endpoint from any state to the one every case starts from.
+
+        A bench firmware is not power-cycled between runs: it may be enumerated by
+        an earlier host, latched (watchdog or emergency stop), streaming, moving.
+        So: a broadcast Resume (clears both latches and disarms the watchdog, §8.3);
+        Enumerate under a fresh epoch telling no size, discover the array and learn
+        its shape (checked against ``options.expected_grid`` if one was given);
+        Enumerate again, now telling that shape, so every tile caps its stream
+        rate for the real array size (§1.3), and discover again (the same tiles);
+        then every tile is restored as after a case (Resume, StreamState(0),
+        neutral pose, at rest). Raises EndpointSetupError if any step fails.
+        Set-up is not judged: its requests wait at least SETUP_MIN_TIMEOUT_S for
+        each reply (a loaded host, a slow USB stack), the cases the suite's policy.
+        """
+        core = self.session.core
+        judged, core.retry = (
+            core.retry,
+            dataclasses.replace(
+                core.retry, min_timeout_s=max(core.retry.min_timeout_s, SETUP_MIN_TIMEOUT_S)
+            ),
+        )
+        try:
+            return await self._prepare()
+        finally:
+            core.retry = judged
+
+    async def _prepare(self) -> Topology:
+        self.shape = None
+        await self.session.broadcast(m.Resume())
+        found = await self._enumerate_and_discover()
+        grid = self.options.expected_grid
+        if grid is not None and found.shape != grid:
+            raise EndpointSetupError(
+                f"expected a {grid[0]}×{grid[1]} array, enumeration found "
+                f"{found.shape[0]}×{found.shape[1]} ({len(found)} tiles: {list(found.coords)})"
+            )
+        self.shape = found.shape
+        topology = await self._enumerate_and_discover()
+        if topology.coords != found.coords:
+            raise EndpointSetupError(
+                f"re-enumerated as {self.shape[0]}×{self.shape[1]}, the tiles found changed: "
+                f"{list(found.coords)} then {list(topology.coords)}"
+            )
+        self._dirty = set(topology.tiles)
+        await self.restore()
+        return topology
+
+    async def _enumerate_and_discover(self) -> Topology:
+        with self.session.capture() as seen:
+            await self.enumerate()
+            topology = await self.discover()
+        self.setup_reporters = unsolicited_reporters(seen)
+        return topology
+
+    async def _re_enable(self, tile: int, port: int) -> bool:
+        """LinkDisable(port, disabled=False) to ``tile``: False if ``tile`` did not answer
+        (no reply, or a forwarder's NO_ROUTE / HOP_LIMIT: it may or may not have got it;
+        re-enabling twice is harmless)."""
+        try:
+            await self.session.command(m.LinkDisable(port, disabled=False), dst=tile)
+        except ReplyTimeout:
+            return False
+        except Nacked as exc:
+            if exc.reply.src == tile or exc.code not in _FORWARDER_CODES:
+                raise
+            return False
+        return True
+
     async def restore(self) -> None:
         """Undo what the last case did: links, latches, motion; re-enumerate if asked."""
         session = self.session
@@ -320,16 +398,16 @@ class Endpoint:
         # link whose near end is still disabled. A forwarder may also refuse it
         # NO_ROUTE while the destination gets it anyway (an endpoint that sends frames
         # back where they came from does that). Re-enabling is judged below, by link_up.
+        # One its tile did not answer may not have arrived (its route crossed a link
+        # still cut): it is sent once more after the others, over the links they
+        # re-enabled.
         order = sorted(disabled, key=lambda tp: -manhattan(self.root, tp[0]))
-        for i, (tile, port) in enumerate(order):
-            try:
-                await session.command(m.LinkDisable(port, disabled=False), dst=tile)
-            except ReplyTimeout:
-                if i == len(order) - 1:
-                    raise
-            except Nacked as exc:
-                if exc.reply.src == tile or exc.code not in _FORWARDER_CODES:
-                    raise
+        unanswered = [tp for tp in order if not await self._re_enable(*tp)]
+        for tile, port in unanswered:
+            if not await self._re_enable(tile, port):
+                raise EndpointSetupError(
+                    f"LinkDisable(port {port}, disabled=False) to 0x{tile:04x} never answered"
+                )
         for tile, port in disabled:
             await self._wait_link_up(tile, port)
         dirty, self._dirty = sorted(self._dirty), set()
@@ -367,7 +445,8 @@ def unsolicited_reporters(frames: list[m.Message]) -> set[int]:
 
 @contextlib.asynccontextmanager
 async def open_endpoint(options: SuiteOptions) -> AsyncIterator[Endpoint]:
-    """Open, enumerate and discover the endpoint; close its link on exit.
+    """Open the endpoint and bring it to the known state (:meth:`Endpoint.prepare`);
+    close its link on exit.
 
     Raises :class:`EndpointSetupError` (cause chained) if any step fails.
     """
@@ -380,12 +459,9 @@ async def open_endpoint(options: SuiteOptions) -> AsyncIterator[Endpoint]:
         async with HostSession(link, retry=retry) as session:
             endpoint = Endpoint(session, options)
             try:
-                with session.capture() as seen:
-                    await endpoint.enumerate()
-                    await endpoint.discover()
-                endpoint.setup_reporters = unsolicited_reporters(seen)
+                await endpoint.prepare()
             except SessionError as exc:
-                raise EndpointSetupError(f"enumeration of {options.url} failed: {exc}") from exc
+                raise EndpointSetupError(f"set-up of {options.url} failed: {exc}") from exc
             yield endpoint
     finally:
         await link.close()

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 from typing import Annotated
 
 from firmware_proto.addresses import MAX_COORD, Port
-from firmware_proto.enums import Capability
+from firmware_proto.enums import Capability, MotorFaultKind
 from firmware_proto.fields import F32, Bool, Boolx, Bytes, Enum, Str, UInt, UIntx
 from firmware_proto.messages.body import LINK_LOCAL, REPLY, Body, register, request
-from firmware_proto.messages.common import GridCols, GridRows, RequestHops
+from firmware_proto.messages.common import Epoch, GridCols, GridRows, RequestHops
 
 __all__ = [
     "Assign",
@@ -21,6 +21,7 @@ __all__ = [
     "GetNeighbours",
     "Identify",
     "Info",
+    "InjectMotorFault",
     "LinkDisable",
     "LinkState",
     "NeighbourReport",
@@ -37,6 +38,8 @@ class Enumerate(Body):
     The root takes coordinate (row, col) and mounting yaw ``yaw`` (quarter turns
     CCW), records that the host is on its USB port, acks, then sends Assign on
     each cardinal link. ``rows``/``cols`` give the grid size, 0 = unknown.
+    ``epoch`` names this enumeration: the host picks a fresh one each time, and
+    every tile that holds another (root, epoch) pair takes the new assignment.
     """
 
     CONTRACT = request()
@@ -46,6 +49,7 @@ class Enumerate(Body):
     yaw: Annotated[int, UInt(0, 3, "quarter turns", "root's mounting yaw, CCW")] = 0
     rows: GridRows = 0
     cols: GridCols = 0
+    epoch: Epoch = 0
 
 
 @register(0x02)
@@ -56,8 +60,10 @@ class Assign(Body):
     The receiver, arriving on its physical port Q, takes coordinate
     ``neighbour_coord(src, direction)`` and yaw ``yaw_from_link(direction, Q)``,
     records ``root`` (the tile the host is attached to) for replies to HOST, and
-    propagates Assign on its other links (first assignment wins; a later
-    inconsistent one is reported as miswired in NeighbourReport).
+    propagates Assign on its other links. Within one enumeration — one
+    (root, epoch) pair — the first assignment wins and a later inconsistent one is
+    reported as miswired in NeighbourReport; an Assign with another (root, epoch)
+    than the receiver holds starts a new identity (docs/protocol.md §7.4).
     """
 
     CONTRACT = request()
@@ -73,6 +79,7 @@ class Assign(Body):
     rows: GridRows = 0
     cols: GridCols = 0
     depth: Annotated[int, UInt(0, 255, "links", "links from the root to the receiver")] = 1
+    epoch: Epoch = 0
 
 
 @register(0x04)
@@ -206,3 +213,20 @@ class LinkDisable(Body):
 
     port: Annotated[int, UInt(0, 3, "", "physical port N=0,E=1,S=2,W=3")]
     disabled: Annotated[bool, Bool("true = cut, false = restore")] = True
+
+
+@register(0x39)
+@dataclass(frozen=True, slots=True)
+class InjectMotorFault(Body):
+    """TEST ONLY (Capability.FAULT_INJECTION): make leg ``joint`` misbehave as ``kind``.
+
+    The fault is in what the tile's fault detection sees (encoder readings) or in
+    the setpoints its motor receives (a stalled leg is sent its own position): an
+    injection can only make a leg hold still, never move it. NONE clears the leg.
+    Without the capability → Nack NOT_CAPABLE.
+    """
+
+    CONTRACT = request()
+
+    joint: Annotated[int, UInt(0, 2, "", "leg 0..2 (θ₁..θ₃)")]
+    kind: Annotated[MotorFaultKind, Enum(MotorFaultKind, "fault to inject; NONE clears the leg")]

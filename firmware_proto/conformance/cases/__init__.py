@@ -9,12 +9,19 @@ from __future__ import annotations
 
 from firmware_proto.conformance.cases import (  # noqa: F401  (registration by import)
     answers,
+    bodies,
+    commands,
+    drops,
     enumeration,
+    faults,
     framing,
     identity,
+    look_ahead,
     motion,
     reliability,
     routing,
+    settings,
+    strain,
     streaming,
     watchdog,
 )
