@@ -2,23 +2,20 @@
 
 Theory of operation
 -------------------
-Two layers:
-
-* :class:`~sim.surface_loop.SurfaceLoop` couples any source of plate poses
-  to a :class:`~sim.physics.SurfacePhysics` on the event loop's clock
-  (:mod:`sim.surface_loop`).
-* :func:`run_closed_loop` builds a whole run — a :class:`~sim.virtual_array.VirtualArray`
-  (real tile agents on the simulated bus, motors in one bank), a
-  :class:`~tilenet.coordinator.Coordinator` on a :class:`~firmware_proto.session.HostSession`
-  over the array's USB link (it talks to the tiles only through the wire
-  protocol), a :class:`SurfaceLoop` fed with the motors' *true* joint angles
-  through forward kinematics (:meth:`VirtualArray.poses`, array frame) and a
-  :class:`~sim.tracking.GroundTruthTracker` on the physics object — all under one
-  ``TaskGroup``. A run is a list of *legs* (one target each); a cyclic task is
-  several legs. Between legs the coordinator leaves the tiles in safe hold and
-  the controller is given the next target. The run's figures (poses taken,
-  saturations, phase changes and region entries) are read from the
-  coordinator's events (:mod:`tilenet.coordinator.events`) as they happen.
+Two layers: :class:`~sim.surface_loop.SurfaceLoop` couples any source of plate poses to
+a :class:`~sim.physics.SurfacePhysics` on the event loop's clock;
+:func:`run_closed_loop` builds a whole run — a :class:`~sim.virtual_array.VirtualArray`
+(real tile agents on the simulated bus, motors in one bank), a
+:class:`~tilenet.coordinator.Coordinator` on a
+:class:`~firmware_proto.session.HostSession` over the array's USB link (it talks to the
+tiles only through the wire protocol), a :class:`SurfaceLoop` fed with the motors'
+*true* joint angles through forward kinematics (:meth:`VirtualArray.poses`, array frame)
+and a :class:`~sim.tracking.GroundTruthTracker` on the physics object — all under one
+``TaskGroup``. A run is a list of *legs* (one target each); a cyclic task is several
+legs. Between legs the coordinator leaves the tiles in safe hold and the controller is
+given the next target. The run's figures (poses taken, saturations, phase changes and
+region entries) are read from the coordinator's events
+(:mod:`tilenet.coordinator.events`) as they happen.
 
 Determinism: in virtual time (:func:`simulate` with ``realtime=False``, a
 ``looptime`` loop) every clock is the loop's and every random draw is seeded

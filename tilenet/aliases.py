@@ -12,7 +12,7 @@
 
 from __future__ import annotations
 
-from typing import Final
+from firmware_proto.messages.common import NEUTRAL_POSE
 
 __all__ = ["NEUTRAL_POSE", "Pose", "TileIndex"]
 
@@ -21,6 +21,3 @@ TileIndex = tuple[int, int]
 
 #: A plate pose (δ rad, φ rad, r mm); array frame unless named otherwise.
 Pose = tuple[float, float, float]
-
-#: The neutral pose (δ, φ, r) = (0 rad, 0 rad, 90 mm).
-NEUTRAL_POSE: Final[Pose] = (0.0, 0.0, 90.0)

@@ -31,6 +31,7 @@ from firmware_proto.header import Flags
 from firmware_proto.link.base import Link
 from firmware_proto.link.registry import open_link, scheme_of, split_realtime
 from firmware_proto.messages import ENCODER_COUNTS
+from firmware_proto.messages.common import NEUTRAL_POSE
 from firmware_proto.session import HostSession, Nacked, ReplyTimeout, RetryPolicy, SessionError
 
 __all__ = [
@@ -50,8 +51,8 @@ __all__ = [
 
 #: One encoder count, rad (AS5048A: 2π / 16384).
 COUNT_RAD: float = 2 * math.pi / ENCODER_COUNTS
-#: The neutral pose (δ rad, φ rad, r mm), array frame: docs/protocol.md States.
-NEUTRAL: tuple[float, float, float] = (0.0, 0.0, 90.0)
+#: The neutral pose (δ rad, φ rad, r mm), array frame (the catalogue's NEUTRAL_POSE).
+NEUTRAL = NEUTRAL_POSE
 
 #: Least first reply timeout of the set-up's requests, s (not judged; see Endpoint.prepare).
 SETUP_MIN_TIMEOUT_S = 0.25

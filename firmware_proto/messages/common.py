@@ -19,6 +19,7 @@ from firmware_proto.messages.body import Body
 
 __all__ = [
     "ENCODER_COUNTS",
+    "NEUTRAL_POSE",
     "PI",
     "Delta",
     "EncoderReversed",
@@ -34,6 +35,9 @@ __all__ = [
 ]
 
 PI = math.pi
+#: The neutral pose (δ rad, φ rad, r mm) every tile starts from and returns to: flat,
+#: 90 mm up, the same in every frame since φ = 0 (docs/protocol.md §6, §8).
+NEUTRAL_POSE: tuple[float, float, float] = (0.0, 0.0, 90.0)
 #: Encoder counts per revolution (AS5048A, 14 bit).
 ENCODER_COUNTS = 1 << 14
 

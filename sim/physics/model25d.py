@@ -97,6 +97,7 @@ from sim.physics.point_mass import (
     sub,
 )
 from sim.physics.surface import SurfaceGeometry, SurfacePoint
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
 
 __all__ = ["GRAVITY", "NEUTRAL_POSE", "Surface25D"]
@@ -105,8 +106,6 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Standard gravity, mm/s².
 GRAVITY = 9810.0
-#: The neutral tile pose (δ, φ, r) = (0, 0, 90 mm).
-NEUTRAL_POSE = (0.0, 0.0, 90.0)
 #: Faces per side of each strip and centre piece in :meth:`Surface25D.sheet_mesh`.
 MESH_CELLS = 8
 

@@ -128,6 +128,7 @@ from sim.physics.mujoco_model import (
 )
 from sim.physics.mujoco_objects import STICK_SPEED, MjObject, MjObjects, NoFreeSlotError
 from sim.physics.objects import OBJECT_DENSITY, ObjectKind, ObjectSpec, object_spec
+from tilenet.aliases import NEUTRAL_POSE
 from tilenet.frames import plate_corners_array
 from tilenet.geometry import ArrayGeometry
 
@@ -143,7 +144,6 @@ IntArray = npt.NDArray[np.intp]
 
 #: The MuJoCo release this backend was written and checked against.
 MUJOCO_VERSION = "4.0.1"
-_NEUTRAL = (0.0, 0.0, 90.0)
 
 
 class MuJoCoSurface(SurfacePhysics):
@@ -177,7 +177,7 @@ class MuJoCoSurface(SurfacePhysics):
         self._n_tiles = array.rows * array.cols
         width = array.tile.effector_width
         self._rest_spacing = width + array.material_length
-        neutral = np.broadcast_to(np.asarray(_NEUTRAL), (array.rows, array.cols, 3))
+        neutral = np.broadcast_to(np.asarray(NEUTRAL_POSE), (array.rows, array.cols, 3))
         rest_array = array.model_copy(update={"spacing": self._rest_spacing})
         rest_corners = plate_corners_array(neutral, rest_array).reshape(-1, 4, 3)
         self._rest_centre, _ = plate_frames(rest_corners)
