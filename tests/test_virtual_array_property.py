@@ -57,7 +57,8 @@ async def _run(
     # A generous strain margin: otherwise most random moves are refused for the
     # material's sake and the limits would hardly be exercised.
     geom = ArrayGeometry(rows=ROWS, cols=COLS, strain_margin=2.0)
-    cfg = VirtualArrayConfig(array=geom, record_setpoints=True)
+    # Every tile ticks every period (no quiescence): each setpoint it is given is logged.
+    cfg = VirtualArrayConfig(array=geom, record_setpoints=True, quiescent=False)
     async with (
         VirtualArray(ROWS, COLS, cfg) as va,
         HostSession(va.host, retry=DEFAULT_RETRY) as session,
