@@ -43,7 +43,8 @@ import numpy.typing as npt
 
 from firmware_proto.session import HostSession
 from sim.physics import ObjectKind, ObjectSpec, SurfacePhysics, object_spec
-from sim.physics.backends import PHYSICS_BACKENDS, backend_available, make_physics
+from sim.physics.backends import PHYSICS_BACKENDS, make_physics
+from sim.run_spec import check_physics, check_timeout, sized_geometry, with_phi_meaning
 from sim.run_watch import RunParts, RunWatcher, WatchedObject
 from sim.surface_loop import ClosedLoopError, SurfaceLoop
 from sim.tracking import GroundTruthTracker
@@ -140,30 +141,17 @@ class SimRunSpec:
     physics_options: Mapping[str, Any] = field(default_factory=dict)
 
     def geometry(self) -> ArrayGeometry:
-        geom = self.array or ArrayGeometry()
-        if (geom.rows, geom.cols) != (self.rows, self.cols):
-            geom = geom.model_copy(update={"rows": self.rows, "cols": self.cols})
-        return geom
+        return sized_geometry(self.array, self.rows, self.cols)
 
     def controller_config(self) -> ControllerConfig:
-        if self.phi_meaning is None:
-            return self.controller
-        return self.controller.model_copy(update={"phi_meaning": self.phi_meaning})
+        return with_phi_meaning(self.controller, self.phi_meaning)
 
     def validate(self) -> RegionPartition:
         """Check the spec; returns the array's partition. Raises :class:`ClosedLoopError`."""
-        if self.physics not in PHYSICS_BACKENDS:
-            raise ClosedLoopError("physics", f"one of {', '.join(PHYSICS_BACKENDS)}", self.physics)
-        if not backend_available(self.physics):
-            raise ClosedLoopError(
-                "physics",
-                f"an installed backend (for {self.physics!r}: pip install 'tilenet[mujoco]')",
-                self.physics,
-            )
+        check_physics(self.physics)
         if not self.targets:
             raise ClosedLoopError("targets", "at least one target (x, y) mm", self.targets)
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ClosedLoopError("timeout_s", "a time > 0 s", self.timeout_s)
+        check_timeout(self.timeout_s)
         if not (math.isfinite(self.pose_rate_hz) and 0 < self.pose_rate_hz <= 1 / self.physics_dt):
             raise ClosedLoopError(
                 "pose_rate_hz",

@@ -51,7 +51,8 @@ from typing import Any, Literal
 from firmware_proto.session import HostSession
 from sim.multi_checks import RunChecks, check_record
 from sim.physics import ObjectKind, ObjectState, SurfacePhysics, object_spec
-from sim.physics.backends import PHYSICS_BACKENDS, backend_available, make_physics
+from sim.physics.backends import make_physics
+from sim.run_spec import check_physics, check_timeout, sized_geometry, with_phi_meaning
 from sim.surface_loop import ClosedLoopError, SurfaceLoop
 from sim.tracking import GroundTruthTracker
 from sim.virtual_array import VirtualArray, VirtualArrayConfig, run_virtual
@@ -107,24 +108,15 @@ class MultiRunSpec:
     label: str = "several objects"
 
     def geometry(self) -> ArrayGeometry:
-        geom = self.array or ArrayGeometry()
-        if (geom.rows, geom.cols) != (self.rows, self.cols):
-            geom = geom.model_copy(update={"rows": self.rows, "cols": self.cols})
-        return geom
+        return sized_geometry(self.array, self.rows, self.cols)
 
     def controller_config(self) -> ControllerConfig:
-        if self.phi_meaning is None:
-            return self.controller
-        return self.controller.model_copy(update={"phi_meaning": self.phi_meaning})
+        return with_phi_meaning(self.controller, self.phi_meaning)
 
     def validate(self) -> RegionPartition:
         """Check the spec; returns the array's partition. Raises :class:`ClosedLoopError`."""
-        if self.physics not in PHYSICS_BACKENDS:
-            raise ClosedLoopError("physics", f"one of {', '.join(PHYSICS_BACKENDS)}", self.physics)
-        if not backend_available(self.physics):
-            raise ClosedLoopError("physics", "an installed backend", self.physics)
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ClosedLoopError("timeout_s", "a time > 0 s", self.timeout_s)
+        check_physics(self.physics)
+        check_timeout(self.timeout_s)
         kinds = {k.value for k in ObjectKind}
         for o in self.task.objects:
             if o.kind not in kinds:
