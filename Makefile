@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out
+# pytest worker processes (pytest-xdist): CI has 2 cores; `make test TEST_WORKERS=0` runs in one.
+TEST_WORKERS ?= 2
 
 .PHONY: demo test test-slow lint typecheck bench vectors clean firmware firmware-test firmware-arm \
         firmware-if-cc
@@ -26,10 +28,10 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 test: lint typecheck firmware-if-cc
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m slow
 
 bench: $(STAMP)
 	@mkdir -p $(OUT)/bench
