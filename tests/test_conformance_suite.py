@@ -139,9 +139,14 @@ def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected
         ("execute_duplicates", {"reliability.duplicate", "forwarding.broadcast"}),
         ("replay_other_requests", {"reliability.duplicate"}),
         ("never_latch_heartbeat", {"states.heartbeat_loss"}),
-        (
+        (  # as on 2×2: the echoes also reach the host as extra replies (hop-limit case)
             "forward_to_arrival_port",
-            {"forwarding.farthest", "forwarding.broadcast", "forwarding.link_cut"},
+            {
+                "forwarding.farthest",
+                "forwarding.broadcast",
+                "forwarding.link_cut",
+                "forwarding.hop_limit",
+            },
         ),
     ],
 )

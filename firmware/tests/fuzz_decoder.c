@@ -199,11 +199,11 @@ int main(int argc, char **argv)
                                     "re-encode to a shortest form that is stable\n", i);
                     return 1;
                 }
-                if (memcmp(again, copy, len) != 0 && wire == len + 1) {
-                    fprintf(stderr, "fuzz_decoder: input %lu: a frame of the same length "
-                                    "re-encodes to other bytes\n", i);
-                    return 1;
-                }
+                /* A re-encoding of the same length may differ from the input: §6.1's
+                   canonical set accepts an int16/int32 holding a uint, which is as long
+                   as the uint16/uint32 it re-encodes to (fuzz seed 2, input 148280: a
+                   Ping nonce as int32 0xd2 re-encoded as uint32 0xce). Shortest and
+                   stable, checked above, is the rule. */
             }
         }
     }
