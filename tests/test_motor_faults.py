@@ -32,6 +32,7 @@ T00 = fp.tile_address(0, 0)
 LIM = MOTOR_FAULT_LIMITS
 THETA_MAX = 7 * math.pi / 18
 PERIOD = 1 / 250
+Vec3 = tuple[float, float, float]
 
 
 def _always() -> bool:
@@ -112,6 +113,71 @@ def test_the_watch_latches_reports_the_leg_and_resumes_only_when_the_cause_is_go
     # A stall always clears at Resume: the tile holds where the leg is.
     w.fault = Fault.MOTOR
     assert w.resume((0.5, 0.5, 0.5), held, 6 * PERIOD)
+
+
+def _reference_check(
+    w: MotorWatch,
+    commanded: Vec3,
+    reading: Vec3,
+    now: float,
+) -> Fault:
+    """MotorWatch.check written leg by leg from the two pure rules (energised motors)."""
+    if w.fault:
+        return Fault.NONE
+    dt = now - w.last_time
+    for i in range(3):
+        last = None if w.last_reading is None else w.last_reading[i]
+        if encoder_implausible(last, reading[i], dt, w.limits):
+            w.fault, w.joint, w.over_since = Fault.ENCODER, i, [None, None, None]
+            return Fault.ENCODER
+    w.last_reading, w.last_time = reading, now
+    for i in range(3):
+        w.over_since[i], stalled = stall_step(
+            w.over_since[i], commanded[i], reading[i], now, w.limits
+        )
+        if stalled:
+            w.fault, w.joint, w.over_since = Fault.MOTOR, i, [None, None, None]
+            return Fault.MOTOR
+    return Fault.NONE
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(-math.pi, math.pi))
+def test_the_watch_decides_as_the_two_rules_leg_by_leg(seed: int, start: float) -> None:
+    # check() decides the usual period in one fused call; every verdict, latched
+    # leg and kept state must be those of the per-leg rules, near both bounds
+    # and across the ±π wrap. A seeded walk (not hypothesis' own floats, which
+    # favour the ends of a range and so rarely land just past a bound).
+    rng = np.random.default_rng(seed)
+    fast, slow = MotorWatch(), MotorWatch()
+    now = 0.0
+    legs = [start, start, start]
+    for _ in range(200):
+        dt = float(rng.uniform(0.0, 0.02))
+        now += dt
+        jump = LIM.max_joint_speed * dt + LIM.encoder_slack
+        steps = rng.uniform(-1.2, 1.2, 3) * jump  # beyond ±1: an encoder jump
+        errors = (rng.uniform(-1.5, 1.5, 3) * LIM.stall_error).tolist()  # beyond ±1: a stall
+        legs = [
+            (x + d + math.pi) % (2 * math.pi) - math.pi
+            for x, d in zip(legs, steps.tolist(), strict=True)
+        ]
+        commanded = (legs[0] + errors[0], legs[1] + errors[1], legs[2] + errors[2])
+        if rng.random() < 0.02:
+            legs[int(rng.integers(3))] = math.nan if rng.random() < 0.5 else math.inf
+        reading = (legs[0], legs[1], legs[2])
+        assert fast.check(commanded, reading, now, _always) is _reference_check(
+            slow, commanded, reading, now
+        )
+        assert (fast.fault, fast.joint, fast.last_reading, fast.last_time, fast.over_since) == (
+            slow.fault,
+            slow.joint,
+            slow.last_reading,
+            slow.last_time,
+            slow.over_since,
+        )
+        if fast.fault:  # both latched alike: resume both from here
+            fast.fault = slow.fault = Fault.NONE
+            legs = [x if math.isfinite(x) else start for x in legs]
 
 
 def test_a_stall_is_not_reported_while_the_motors_are_unpowered() -> None:

@@ -115,6 +115,25 @@ def _wrapped_abs(diff: float) -> float:
     return abs((diff + math.pi) % _TWO_PI - math.pi)
 
 
+def _all_within(previous: Vec3, commanded: Vec3, reading: Vec3, jump: float, error: float) -> bool:
+    """Both rules pass for every leg: each ``|wrap(reading − previous)| ≤ jump`` and
+    each ``|wrap(commanded − reading)| ≤ error`` (rad). The same arithmetic as
+    :func:`encoder_implausible` and :func:`stall_step`, inlined: False (never a
+    wrong True) for a NaN or infinite reading, whose comparisons are all False."""
+    pi, tau = math.pi, _TWO_PI
+    p0, p1, p2 = previous
+    c0, c1, c2 = commanded
+    r0, r1, r2 = reading
+    return (
+        abs((r0 - p0 + pi) % tau - pi) <= jump
+        and abs((r1 - p1 + pi) % tau - pi) <= jump
+        and abs((r2 - p2 + pi) % tau - pi) <= jump
+        and abs((c0 - r0 + pi) % tau - pi) <= error
+        and abs((c1 - r1 + pi) % tau - pi) <= error
+        and abs((c2 - r2 + pi) % tau - pi) <= error
+    )
+
+
 def encoder_implausible(
     previous: float | None, reading: float, dt: float, limits: MotorFaultLimits
 ) -> bool:
@@ -177,6 +196,20 @@ class MotorWatch:
         limits = self.limits
         previous = self.last_reading
         dt = now - self.last_time
+        if previous is not None and _all_within(
+            previous,
+            commanded,
+            reading,
+            limits.max_joint_speed * dt + limits.encoder_slack,
+            limits.stall_error,
+        ):
+            # The usual period, decided in one call (this runs every tick of every
+            # tile): both rules pass, so every leg's following error is within.
+            self.last_reading = reading
+            self.last_time = now
+            over = self.over_since
+            over[0] = over[1] = over[2] = None
+            return Fault.NONE
         for i in range(3):
             last = None if previous is None else previous[i]
             if encoder_implausible(last, reading[i], dt, limits):
