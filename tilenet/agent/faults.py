@@ -274,30 +274,27 @@ class AgentFaults:
         return redelivering(receive) if self.execute_duplicates else receive
 
     def handlers(self, table: Mapping[type[m.Body], Handler]) -> Mapping[type[m.Body], Handler]:
-        """The handler table."""
-        wrappers: dict[type[m.Body], Callable[[Handler], Handler]] = {}
-        if self.never_latch_heartbeat:
-            wrappers[m.Heartbeat] = never_latching
-        if self.refuse_identify_when_latched:
-            wrappers[m.Identify] = identify_latching
-        if self.ignore_hold:
-            wrappers[m.Hold] = suite_faults.acking_only
-        if self.ignore_vibrate:
-            wrappers[m.Vibrate] = suite_faults.acking_only
-        if self.unchecked_config:
-            wrappers[m.SetConfig] = suite_faults.unchecked_config
-        if self.forget_calibration:
-            wrappers[m.SetCalibration] = suite_faults.acking_only
-        if self.ignore_link_state:
-            wrappers[m.LinkState] = suite_faults.acking_only
-        if self.forget_neighbour_poses:
-            wrappers[m.NeighbourPose] = suite_faults.forgetting_poses
+        """The handler table, each flag's entry wrapped (:data:`_HANDLER_FAULTS`)."""
+        wrappers = [(cls, wrap) for flag, cls, wrap in _HANDLER_FAULTS if getattr(self, flag)]
         if not wrappers:
             return table
         wrapped = dict(table)
-        for cls, wrap in wrappers.items():
+        for cls, wrap in wrappers:
             wrapped[cls] = wrap(table[cls])
         return MappingProxyType(wrapped)
+
+
+#: The flags that wrap a handler: (flag, the request type whose handler, the wrapper).
+_HANDLER_FAULTS: tuple[tuple[str, type[m.Body], Callable[[Handler], Handler]], ...] = (
+    ("never_latch_heartbeat", m.Heartbeat, never_latching),
+    ("refuse_identify_when_latched", m.Identify, identify_latching),
+    ("ignore_hold", m.Hold, suite_faults.acking_only),
+    ("ignore_vibrate", m.Vibrate, suite_faults.acking_only),
+    ("unchecked_config", m.SetConfig, suite_faults.unchecked_config),
+    ("forget_calibration", m.SetCalibration, suite_faults.acking_only),
+    ("ignore_link_state", m.LinkState, suite_faults.acking_only),
+    ("forget_neighbour_poses", m.NeighbourPose, suite_faults.forgetting_poses),
+)
 
 
 #: The conforming agent.
