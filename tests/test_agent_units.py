@@ -240,6 +240,21 @@ def test_initial_variables_take_geometry_then_valid_stored_values() -> None:
     assert values[ConfigKey.HEARTBEAT_TIMEOUT] == 0.5
 
 
+@pytest.mark.parametrize(
+    ("first", "second"),
+    [
+        ("silent_bad_body", "accept_bad_crc"),
+        ("silent_route_drops", "forward_to_arrival_port"),
+        ("execute_duplicates", "replay_other_requests"),
+    ],
+)
+def test_two_faults_that_replace_the_same_part_are_refused(first: str, second: str) -> None:
+    # Each builds its own class for that part: one of the two would be silently dropped.
+    with pytest.raises(ValueError, match=f"{first}.*{second}.*got {first}, {second}"):
+        AgentFaults(**{first: True, second: True})
+    assert AgentFaults(**{first: True, "ignore_hold": True}).any  # other parts combine
+
+
 def test_agent_config_rejects_a_link_timeout_below_the_exchange_period() -> None:
     with pytest.raises(ValueError, match="link_timeout"):
         AgentConfig(neighbour_period=0.5, link_timeout=0.4)

@@ -238,6 +238,15 @@ class AgentFaults:
     forget_neighbour_poses: bool = False
     ignore_link_state: bool = False
 
+    def __post_init__(self) -> None:
+        for part, flags in _ONE_PART_ONE_FAULT:
+            chosen = [flag for flag in flags if getattr(self, flag)]
+            if len(chosen) > 1:
+                raise ValueError(
+                    f"AgentFaults: expected at most one of {', '.join(flags)} (each replaces"
+                    f" the {part}), got {', '.join(chosen)}"
+                )
+
     @property
     def any(self) -> bool:
         """True when at least one rule is broken."""
@@ -283,6 +292,14 @@ class AgentFaults:
             wrapped[cls] = wrap(table[cls])
         return MappingProxyType(wrapped)
 
+
+#: Flags that replace the same part of the agent with another class: one at a time
+#: (the methods below build one; a second flag would be silently ignored).
+_ONE_PART_ONE_FAULT: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("port decoder", ("silent_bad_body", "accept_bad_crc")),
+    ("port I/O", ("silent_route_drops", "forward_to_arrival_port")),
+    ("reply cache", ("execute_duplicates", "replay_other_requests")),
+)
 
 #: The flags that wrap a handler: (flag, the request type whose handler, the wrapper).
 _HANDLER_FAULTS: tuple[tuple[str, type[m.Body], Callable[[Handler], Handler]], ...] = (
