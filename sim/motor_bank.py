@@ -373,9 +373,9 @@ class SimMotors:
         if n_target <= self._steps:
             return
         if self._n_cmd:
-            self._apply_commands()
-        self._joints = None
+            self._apply_commands()  # targets only: the cached readings stand
         if self.n <= _SCALAR_MAX_MOTORS:
+            self._joints = None
             self._advance_scalar(n_target)
             return
         if self.external_torque is _zero_torque and n_target > self._steps + 1:
@@ -389,7 +389,8 @@ class SimMotors:
                 and np.array_equal(i0, self._integral)
             ):
                 self._steps = n_target
-                return
+                return  # nothing moved: the cached readings (self._joints) stand
+        self._joints = None
         self._advance_vector(n_target)
 
     def _advance_vector(self, n_target: int) -> None:

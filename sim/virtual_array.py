@@ -300,11 +300,14 @@ class VirtualArray:
         ticker = self.ticker
         if ticker is None or not ticker.sleeping:
             return []
-        if before is None or before is joints or before.shape != joints.shape:
-            return []
-        changed = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
         keys = self._keys
-        return [keys[i] for i in changed.tolist()] + sorted(woken - {keys[i] for i in changed})
+        changed: list[int] = []
+        # The same array: the bank proved nothing moved (its rest skip-ahead).
+        if before is not None and before is not joints and before.shape == joints.shape:
+            moved = np.flatnonzero((joints != before).reshape(-1, 3).any(axis=1))
+            changed = [keys[i] for i in moved.tolist()]
+        # Injected faults wake their tile whether or not any encoder moved.
+        return changed + sorted(woken.difference(changed))
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -346,12 +346,17 @@ async def test_a_stall_trips_within_stall_time_after_the_error_passes_the_bound(
 @pytest.mark.asyncio
 @pytest.mark.looptime
 @pytest.mark.parametrize("kind", [MotorFaultKind.ENCODER_INVALID, MotorFaultKind.ENCODER_JUMP])
+@pytest.mark.parametrize("shape", [(1, 1), (2, 3)])  # 3 motors: scalar bank; 18: vector bank
 async def test_an_encoder_fault_latches_at_once_and_reports_only_valid_angles(
-    kind: MotorFaultKind,
+    kind: MotorFaultKind, shape: tuple[int, int]
 ) -> None:
-    async with VirtualArray(1, 1) as va, Host(va.host) as host:
-        await enumerate_array(host, 1, 1)
+    async with VirtualArray(*shape) as va, Host(va.host) as host:
+        await enumerate_array(host, *shape)
         agent = va.agent(0, 0)
+        await asyncio.sleep(0.02)
+        # Asleep, at rest: only the injection itself can wake the tile this soon.
+        assert va.ticker is not None
+        assert va.ticker.is_asleep(id(agent))
         before = agent.state.measured.copy()
         va.drivers[(0, 0)].inject_encoder_fault(1, kind)
         await asyncio.sleep(2 * PERIOD)
