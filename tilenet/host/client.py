@@ -252,13 +252,6 @@ class ArrayClient:
             await asyncio.sleep(settle_s)
         return ack
 
-    async def _usb_state(self) -> m.Message:
-        """The USB tile's StateReport frame (its ``src`` is the tile's address)."""
-        request = self.session.make(m.GetState(), dst=LOCAL)
-        reply = await self.session.exchange(request)
-        expect_body(request, reply, m.StateReport)  # raises Nacked / UnexpectedReply
-        return reply
-
     async def attach(self) -> bool:
         """Use the array as it is already enumerated, without enumerating it again.
 
@@ -266,9 +259,10 @@ class ArrayClient:
         :attr:`root` (whatever the client was made with) and True is returned;
         False when it is not enumerated (then call :meth:`enumerate`).
         """
-        reply = await self._usb_state()
-        assert isinstance(reply.body, m.StateReport)
-        if reply.body.faults & Fault.NOT_ENUMERATED or not is_tile_address(reply.src):
+        request = self.session.make(m.GetState(), dst=LOCAL)
+        reply = await self.session.exchange(request)  # the frame: its src is the tile's address
+        state = expect_body(request, reply, m.StateReport)  # raises Nacked / UnexpectedReply
+        if state.faults & Fault.NOT_ENUMERATED or not is_tile_address(reply.src):
             return False
         self.root = tile_coord(reply.src)
         self.session.root = reply.src
