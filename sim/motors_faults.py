@@ -82,8 +82,9 @@ class InjectedFaults:
         """Inject ``kind`` into leg ``joint``; NONE clears the leg's faults."""
         j = _check_joint(joint)
         if kind is MotorFaultKind.NONE:
-            self.clear(j)
-        elif kind is MotorFaultKind.STALL:
+            self.clear(j)  # tells on_change itself
+            return
+        if kind is MotorFaultKind.STALL:
             self.stalled.add(j)
         else:
             self.encoder[j] = MotorFaultKind(kind)
