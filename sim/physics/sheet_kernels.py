@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from sim.physics.bilinear import inverse_bilinear_cell
+
 __all__ = ["AVAILABLE", "locate_near", "run_substeps"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -29,6 +31,8 @@ except ImportError:  # the [fast] extra is optional
 
 #: Whether the compiled kernel can run here.
 AVAILABLE: bool = _numba is not None
+#: One cell's inverse bilinear map (compiled with the rest by :func:`_compile`).
+_inverse_bilinear = inverse_bilinear_cell
 
 
 def _substeps_py(  # a kernel takes flat arrays, not objects
@@ -293,52 +297,6 @@ def _project(
     x[b, 0] -= nx * wb
     x[b, 1] -= ny * wb
     x[b, 2] -= nz * wb
-
-
-def _inverse_bilinear(
-    x00: float,
-    y00: float,
-    x10: float,
-    y10: float,
-    x01: float,
-    y01: float,
-    x11: float,
-    y11: float,
-    px: float,
-    py: float,
-) -> tuple[bool, float, float]:
-    """(inside, s, t) of plan point (px, py) in one cell: the arithmetic of
-    :func:`sim.physics.bilinear.inverse_bilinear_point`."""
-    ex, ey = x10 - x00, y10 - y00
-    fx, fy = x01 - x00, y01 - y00
-    gx, gy = x00 - x10 - x01 + x11, y00 - y10 - y01 + y11
-    hx, hy = px - x00, py - y00
-    a2 = fx * gy - fy * gx
-    b1 = (fx * ey - fy * ex) - (hx * gy - hy * gx)
-    c0 = -(hx * ey - hy * ex)
-    disc = b1 * b1 - 4.0 * a2 * c0
-    if disc < 0.0:
-        return False, 0.0, 0.0
-    root = np.sqrt(disc)
-    qq = -0.5 * (b1 + (root if b1 >= 0.0 else -root))
-    t = np.inf
-    if a2 != 0.0:
-        t = qq / a2
-    if qq != 0.0:
-        t2 = c0 / qq
-        if abs(t2 - 0.5) < abs(t - 0.5):
-            t = t2
-    if not np.isfinite(t):
-        return False, 0.0, 0.0
-    dx, dy = ex + t * gx, ey + t * gy
-    den = dx * dx + dy * dy
-    if den == 0.0:
-        return False, 0.0, 0.0
-    s = ((hx - t * fx) * dx + (hy - t * fy) * dy) / den
-    lo, hi = -1e-9, 1.0 + 1e-9
-    if lo <= s <= hi and lo <= t <= hi:
-        return True, min(max(s, 0.0), 1.0), min(max(t, 0.0), 1.0)
-    return False, 0.0, 0.0
 
 
 def _locate_near_py(
