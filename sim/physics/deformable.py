@@ -63,20 +63,13 @@ import numpy.typing as npt
 
 from sim.physics import sheet_bodies, sheet_rows
 from sim.physics.base import (
-    DEFAULT_OBJECT,
-    NoObjectError,
     ObjectId,
-    ObjectState,
-    PlacementError,
     StepError,
-    SurfacePhysics,
-    initial_motion,
-    placement_point,
 )
 from sim.physics.contacts import ContactCounter, resolve_contacts
 from sim.physics.meshes import SheetMesh, grid_faces
 from sim.physics.model25d import GRAVITY, NEUTRAL_POSE
-from sim.physics.objects import ObjectKind, ObjectSpec, object_spec
+from sim.physics.objects import ObjectSpec
 from sim.physics.point_mass import (
     Body,
     Vec,
@@ -89,6 +82,7 @@ from sim.physics.point_mass import (
     step_fallen,
     sub,
 )
+from sim.physics.point_mass_surface import PointMassSurface
 from sim.physics.sheet_grid import SheetGrid
 from sim.physics.sheet_kernels import AVAILABLE as COMPILED_AVAILABLE
 from sim.physics.sheet_locate import SheetLocator
@@ -107,7 +101,7 @@ _SETTLE_CHUNK = 0.002
 _SW, _SE, _NW, _NE = 2, 3, 1, 0  # tilenet.kinematics.CORNER_NAMES order
 
 
-class DeformableSurface(SurfacePhysics):
+class DeformableSurface(PointMassSurface):
     """Deformable rubber-and-PVC sheet with point-mass objects (see the module docstring).
 
     ``poses`` (default neutral), ``seed``, ``jitter`` (mm) as for
@@ -156,8 +150,7 @@ class DeformableSurface(SurfacePhysics):
         self._t = 0.0
         self._t_pose = 0.0
         self._stepped = False
-        self._bodies: dict[ObjectId, Body] = {}
-        self._order: list[Body] = []
+        self._init_objects()
         self._specs: dict[ObjectId, tuple[ObjectSpec, ObjectSpec]] = {}  # on PVC, on rubber
         # Per body, the sheet cells and (s, t) of its last support samples.
         self._samples: dict[ObjectId, tuple[npt.NDArray[np.intp], FloatArray, FloatArray]] = {}
@@ -216,10 +209,6 @@ class DeformableSurface(SurfacePhysics):
 
     # -- interface ----------------------------------------------------------------
 
-    @property
-    def time(self) -> float:
-        return self._t
-
     def set_plate_poses(self, poses: npt.ArrayLike) -> None:
         new = self._check_poses(poses)
         if np.array_equal(new, self._poses):
@@ -242,73 +231,20 @@ class DeformableSurface(SurfacePhysics):
         out: FloatArray = self._bonded_from + f * (self._bonded_to - self._bonded_from)
         return out
 
-    def place_object(
-        self,
-        kind: ObjectKind | str,
-        x: float,
-        y: float,
-        *,
-        spec: ObjectSpec | None = None,
-        object_id: ObjectId = DEFAULT_OBJECT,
-        height: float = 0.0,
-        velocity: npt.ArrayLike | None = None,
-    ) -> ObjectState:
-        spec = spec if spec is not None else object_spec(kind)
-        x, y = placement_point(x, y, rng=self._rng, jitter=self._jitter)
-        v0 = initial_motion(x, y, height, velocity)
-        body = Body(object_id=int(object_id), spec=spec, pos=(x, y, 0.0))
-        sup = self._support(body, x, y)
-        if sup is None:
-            raise PlacementError(x, y, "no surface there (outside the array outline)")
-        z, n = sup
-        body.pos = (x, y, z + spec.contact_height + height)
-        if height > 0:
-            body.contact, body.sticking, body.vel = False, False, v0
-        elif v0 != (0.0, 0.0, 0.0):
-            body.vel = sub(v0, scale(n, v0[0] * n[0] + v0[1] * n[1] + v0[2] * n[2]))
-            body.sticking = False
+    def _placement_support(self, body: Body, x: float, y: float) -> tuple[float, Vec] | None:
+        return self._support(body, x, y)
+
+    def _admit(self, body: Body) -> None:
         rubber = replace(
-            spec,
+            body.spec,
             mu_static=self.material.mu_rubber_static,
             mu_kinetic=self.material.mu_rubber_kinetic,
         )
-        self._specs[body.object_id] = (spec, rubber)
-        self.contacts.forget(body.object_id)
-        self._bodies[body.object_id] = body
-        self._order = [self._bodies[i] for i in sorted(self._bodies)]
-        return self._state(body)
+        self._specs[body.object_id] = (body.spec, rubber)
 
-    def object_state(self, object_id: ObjectId = DEFAULT_OBJECT) -> ObjectState:
-        return self._state(self._body(object_id))
-
-    def _state(self, body: Body) -> ObjectState:
-        return ObjectState(
-            kind=body.spec.kind,
-            time=self._t,
-            position=np.array(body.pos),
-            velocity=np.array(body.absolute_velocity()),
-            in_contact=body.contact,
-            on_array=body.on_array,
-            sticking=body.sticking,
-            object_id=body.object_id,
-        )
-
-    def remove_object(self, object_id: ObjectId = DEFAULT_OBJECT) -> ObjectState:
-        last = self._state(self._body(object_id))
-        del self._bodies[object_id], self._specs[object_id]
+    def _discard(self, object_id: ObjectId) -> None:
+        del self._specs[object_id]
         self._samples.pop(object_id, None)
-        self._order = [self._bodies[i] for i in sorted(self._bodies)]
-        self.contacts.forget(object_id)
-        return last
-
-    def object_ids(self) -> tuple[ObjectId, ...]:
-        return tuple(b.object_id for b in self._order)
-
-    def _body(self, object_id: ObjectId) -> Body:
-        body = self._bodies.get(object_id)
-        if body is None:
-            raise NoObjectError(object_id, tuple(sorted(self._bodies)))
-        return body
 
     def height_at(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
         xa, ya = np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64))

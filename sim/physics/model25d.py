@@ -70,20 +70,11 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.physics.base import (
-    DEFAULT_OBJECT,
-    NoObjectError,
-    ObjectId,
-    ObjectState,
-    PlacementError,
     StepError,
-    SurfacePhysics,
-    initial_motion,
-    placement_point,
 )
 from sim.physics.contacts import ContactCounter, resolve_contacts
 from sim.physics.layout import PieceKind
 from sim.physics.meshes import SheetMesh, grid_faces
-from sim.physics.objects import ObjectKind, ObjectSpec, object_spec
 from sim.physics.point_mass import (
     Body,
     Vec,
@@ -96,6 +87,7 @@ from sim.physics.point_mass import (
     step_fallen,
     sub,
 )
+from sim.physics.point_mass_surface import PointMassSurface
 from sim.physics.surface import SurfaceGeometry, SurfacePoint
 from tilenet.aliases import NEUTRAL_POSE
 from tilenet.geometry import ArrayGeometry
@@ -110,7 +102,7 @@ GRAVITY = 9810.0
 MESH_CELLS = 8
 
 
-class Surface25D(SurfacePhysics):
+class Surface25D(PointMassSurface):
     """2.5D height-field surface with rolling or sliding point-mass objects.
 
     ``poses`` (default: every tile at :data:`NEUTRAL_POSE`) as for
@@ -144,14 +136,9 @@ class Surface25D(SurfacePhysics):
         self._poses = self._check_poses(poses)
         self._geom = SurfaceGeometry(array, self._poses)
         self._t_pose = 0.0
-        self._bodies: dict[ObjectId, Body] = {}
-        self._order: list[Body] = []  # the bodies in ascending id order
+        self._init_objects()
 
     # -- interface --------------------------------------------------------------
-
-    @property
-    def time(self) -> float:
-        return self._t
 
     @property
     def surface(self) -> SurfaceGeometry:
@@ -194,67 +181,6 @@ class Surface25D(SurfacePhysics):
             body.v_s = body.a_s = (0.0, 0.0, 0.0)
         if body.contact:
             body.pos = add(body.pos, move)
-
-    def place_object(
-        self,
-        kind: ObjectKind | str,
-        x: float,
-        y: float,
-        *,
-        spec: ObjectSpec | None = None,
-        object_id: ObjectId = DEFAULT_OBJECT,
-        height: float = 0.0,
-        velocity: npt.ArrayLike | None = None,
-    ) -> ObjectState:
-        spec = spec if spec is not None else object_spec(kind)
-        x, y = placement_point(x, y, rng=self._rng, jitter=self._jitter)
-        v0 = initial_motion(x, y, height, velocity)
-        if self._geom.locate_point(x, y) is None:
-            raise PlacementError(x, y, "no surface there (outside the array outline)")
-        body = Body(object_id=int(object_id), spec=spec, pos=(x, y, 0.0))
-        z, n = self._support(body, x, y)
-        body.pos = (x, y, z + spec.contact_height + height)
-        if height > 0:
-            body.contact, body.sticking, body.vel = False, False, v0
-        elif v0 != (0.0, 0.0, 0.0):
-            # Along the surface: the part of v0 in the tangent plane.
-            body.vel = sub(v0, scale(n, v0[0] * n[0] + v0[1] * n[1] + v0[2] * n[2]))
-            body.sticking = False
-        self.contacts.forget(body.object_id)
-        self._bodies[body.object_id] = body
-        self._order = [self._bodies[i] for i in sorted(self._bodies)]
-        return self._state(body)
-
-    def object_state(self, object_id: ObjectId = DEFAULT_OBJECT) -> ObjectState:
-        return self._state(self._body(object_id))
-
-    def _state(self, body: Body) -> ObjectState:
-        return ObjectState(
-            kind=body.spec.kind,
-            time=self._t,
-            position=np.array(body.pos),
-            velocity=np.array(body.absolute_velocity()),
-            in_contact=body.contact,
-            on_array=body.on_array,
-            sticking=body.sticking,
-            object_id=body.object_id,
-        )
-
-    def remove_object(self, object_id: ObjectId = DEFAULT_OBJECT) -> ObjectState:
-        last = self._state(self._body(object_id))
-        del self._bodies[object_id]
-        self._order = [self._bodies[i] for i in sorted(self._bodies)]
-        self.contacts.forget(object_id)
-        return last
-
-    def object_ids(self) -> tuple[ObjectId, ...]:
-        return tuple(b.object_id for b in self._order)
-
-    def _body(self, object_id: ObjectId) -> Body:
-        body = self._bodies.get(object_id)
-        if body is None:
-            raise NoObjectError(object_id, tuple(sorted(self._bodies)))
-        return body
 
     def height_at(self, x: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:
         return self._geom.heights(x, y)
@@ -313,11 +239,10 @@ class Surface25D(SurfacePhysics):
 
     # -- surface sampling -------------------------------------------------------
 
-    def _support(self, body: Body, x: float, y: float) -> tuple[float, Vec]:
-        sup = self._support_or_none(body, x, y)
-        if sup is None:
-            raise PlacementError(x, y, "no surface there (outside the array outline)")
-        return sup
+    def _placement_support(self, body: Body, x: float, y: float) -> tuple[float, Vec] | None:
+        if self._geom.locate_point(x, y) is None:
+            return None
+        return self._support_or_none(body, x, y)
 
     def _support_or_none(self, body: Body, x: float, y: float) -> tuple[float, Vec] | None:
         """Support height (mm) and upward unit normal under ``body``'s centroid
