@@ -109,6 +109,41 @@ def test_an_object_dimples_the_sheet() -> None:
 
 
 @needs_kernel
+def test_every_point_of_the_dimpled_centre_square_lies_on_a_cell() -> None:
+    # A sphere set down at (−50, 0) in the centre square pulls the cells beside
+    # it out of convex shape in plan (at about 0.15 s); the locator once took
+    # the inverse bilinear map's fold root there and found no cell at all
+    # under up to 272 of a cell's 625 sample points (the ball "off the sheet").
+    sim = DeformableSurface(ArrayGeometry())
+    sim.place_object("sphere", -50.0, 0.0)
+    where, g = sim._where, sim.grid
+    cells = np.arange((g.nv - 1) * (g.nu - 1))
+    s, t = (
+        a.ravel() for a in np.meshgrid(np.linspace(0.02, 0.98, 25), np.linspace(0.02, 0.98, 25))
+    )
+    checked = 0
+    for k in range(80):
+        sim.step(2e-3)
+        if k < 68:
+            continue
+        quads = where.cell_quads(cells)  # q00, q10, q01, q11
+        ring = quads[:, [0, 1, 3, 2]]
+        edge = np.roll(ring, -1, axis=1) - ring
+        turn = (
+            edge[..., 0] * np.roll(edge, -1, axis=1)[..., 1]
+            - edge[..., 1] * np.roll(edge, -1, axis=1)[..., 0]
+        )
+        for cell in np.flatnonzero((turn > 0).any(axis=1) & (turn < 0).any(axis=1)):
+            corners = np.broadcast_to(quads[cell], (len(s), 4, 2))
+            p = (1 - t)[:, None] * ((1 - s)[:, None] * corners[:, 0] + s[:, None] * corners[:, 1])
+            p += t[:, None] * ((1 - s)[:, None] * corners[:, 2] + s[:, None] * corners[:, 3])
+            found, _, _ = where.locate_all(p)
+            assert np.all(found >= 0), (k, int(cell), int(np.sum(found < 0)))
+            checked += 1
+    assert checked >= 5  # the scenario still makes non-convex cells
+
+
+@needs_kernel
 def test_loss_factor_brings_a_dropped_ball_to_rest_sooner() -> None:
     def last_motion(loss: float) -> float:
         r = v.drop_decay(loss, height=10.0, duration=0.8)
