@@ -9,7 +9,7 @@ flying / falling point mass of :mod:`sim.physics.point_mass` over the sheet
 as it is (support height and normal from five footprint samples), and the
 lumping of an object in contact onto the nodes under its footprint; after
 them (:func:`carry_bodies`): carrying it by the displacement of the material
-point under it. ``tests/test_physics_sheet_fast.py`` holds the two paths
+point under it. ``tests/test_physics_sheet_model.py`` holds the two paths
 together.
 
 State travels in flat arrays, one row per object (:mod:`sim.physics.sheet_rows`:
@@ -29,6 +29,8 @@ import numpy as np
 import numpy.typing as npt
 
 from sim.physics import sheet_kernels
+from sim.physics.point_mass import footprint_slope, normal_from_slope
+from sim.physics.sheet_locate import REACH
 from sim.physics.sheet_rows import (
     F_AS,
     F_GX,
@@ -67,8 +69,8 @@ except ImportError:  # the [fast] extra is optional
 AVAILABLE: bool = _numba is not None and sheet_kernels.AVAILABLE
 
 
-#: Cells searched around an object's last cell, each way (as the Python path).
-REACH = 3
+#: The support's slope and normal: plain float functions, compiled by :func:`_compile`.
+_slope, _normal = footprint_slope, normal_from_slope
 
 
 def _point(x: FloatArray, nu: int, cell: int, s: float, t: float) -> tuple[float, float, float]:
@@ -83,36 +85,6 @@ def _point(x: FloatArray, nu: int, cell: int, s: float, t: float) -> tuple[float
     return px, py, pz
 
 
-def _locate_one(
-    x: FloatArray,
-    nv: int,
-    nu: int,
-    j_lo: int,
-    j_hi: int,
-    i_lo: int,
-    i_hi: int,
-    px: float,
-    py: float,
-) -> tuple[int, float, float, float]:
-    """The highest cell in rows [j_lo, j_hi) × columns [i_lo, i_hi) containing
-    plan point (px, py): (cell or −1, s, t, z)."""
-    best = -np.inf
-    found, bs, bt = -1, 0.0, 0.0
-    for j in range(j_lo, j_hi):
-        for i in range(i_lo, i_hi):
-            a = j * nu + i
-            b, c, d = a + 1, a + nu, a + nu + 1
-            ok, s, t = sheet_kernels._inverse_bilinear(
-                x[a, 0], x[a, 1], x[b, 0], x[b, 1], x[c, 0], x[c, 1], x[d, 0], x[d, 1], px, py
-            )
-            if not ok:
-                continue
-            z = (1 - t) * ((1 - s) * x[a, 2] + s * x[b, 2]) + t * ((1 - s) * x[c, 2] + s * x[d, 2])
-            if z > best:
-                best, found, bs, bt = z, j * (nu - 1) + i, s, t
-    return found, bs, bt, best
-
-
 def _locate(
     x: FloatArray, nv: int, nu: int, hint: int, px: float, py: float
 ) -> tuple[int, float, float, float]:
@@ -120,7 +92,7 @@ def _locate(
     if hint >= 0:
         j0 = hint // (nu - 1)
         i0 = hint - j0 * (nu - 1)
-        found, s, t, z = _locate_one(
+        found, s, t, z = sheet_kernels.locate_in_block(
             x,
             nv,
             nu,
@@ -133,24 +105,7 @@ def _locate(
         )
         if found >= 0:
             return found, s, t, z
-    return _locate_one(x, nv, nu, 0, nv - 1, 0, nu - 1, px, py)
-
-
-def _slope(hc: float, hp: float, hm: float, rho: float) -> float:
-    """:func:`sim.physics.point_mass.footprint_slope`."""
-    plus, minus = not math.isnan(hp), not math.isnan(hm)
-    if plus and minus:
-        return (hp - hm) / (2.0 * rho)
-    if plus:
-        return (hp - hc) / rho
-    if minus:
-        return (hc - hm) / rho
-    return 0.0
-
-
-def _normal(gx: float, gy: float) -> tuple[float, float, float]:
-    k = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
-    return -gx * k, -gy * k, k
+    return sheet_kernels.locate_in_block(x, nv, nu, 0, nv - 1, 0, nu - 1, px, py)
 
 
 def _support(
@@ -566,10 +521,10 @@ def _compile() -> tuple[Callable[..., None] | None, Callable[..., None] | None]:
     if not AVAILABLE:
         return None, None
     jit = _numba.njit(cache=True, fastmath=False, boundscheck=False)
-    global _point, _locate_one, _locate, _slope, _normal, _support, _decelerate
+    global _point, _locate, _slope, _normal, _support, _decelerate
     global _redirect, _tangential, _leave, _step_contact, _step_airborne, _step_fallen, _lump
     global _footprint, _land
-    _point, _locate_one, _locate = jit(_point), jit(_locate_one), jit(_locate)
+    _point, _locate = jit(_point), jit(_locate)
     _slope, _normal, _support = jit(_slope), jit(_normal), jit(_support)
     _decelerate, _redirect, _tangential = jit(_decelerate), jit(_redirect), jit(_tangential)
     _leave, _step_contact, _step_airborne = jit(_leave), jit(_step_contact), jit(_step_airborne)

@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from sim.physics.bilinear import inverse_bilinear_cell
 
-__all__ = ["AVAILABLE", "locate_near", "run_substeps"]
+__all__ = ["AVAILABLE", "locate_in_block", "locate_near", "run_substeps"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -299,6 +299,36 @@ def _project(
     x[b, 2] -= nz * wb
 
 
+def locate_in_block(  # compiled by _compile; sheet_bodies calls it too
+    x: FloatArray,
+    nv: int,
+    nu: int,
+    j_lo: int,
+    j_hi: int,
+    i_lo: int,
+    i_hi: int,
+    px: float,
+    py: float,
+) -> tuple[int, float, float, float]:
+    """The highest cell in rows [j_lo, j_hi) × columns [i_lo, i_hi) containing
+    plan point (px, py): (cell or −1, s, t, z)."""
+    best = -np.inf
+    found, bs, bt = -1, 0.0, 0.0
+    for j in range(j_lo, j_hi):
+        for i in range(i_lo, i_hi):
+            a = j * nu + i
+            b, c, d = a + 1, a + nu, a + nu + 1
+            ok, s, t = _inverse_bilinear(
+                x[a, 0], x[a, 1], x[b, 0], x[b, 1], x[c, 0], x[c, 1], x[d, 0], x[d, 1], px, py
+            )
+            if not ok:
+                continue
+            z = (1 - t) * ((1 - s) * x[a, 2] + s * x[b, 2]) + t * ((1 - s) * x[c, 2] + s * x[d, 2])
+            if z > best:
+                best, found, bs, bt = z, j * (nu - 1) + i, s, t
+    return found, bs, bt, best
+
+
 def _locate_near_py(
     x: FloatArray,
     nv: int,
@@ -313,33 +343,20 @@ def _locate_near_py(
     """For each plan point, the highest sheet cell within ``reach`` cells of
     (j0, i0) that contains it: ``cell`` (−1 if none) and ``st`` (n, 3): s, t, z."""
     for p in range(pts.shape[0]):
-        best = -np.inf
-        cell[p] = -1
-        for j in range(max(j0 - reach, 0), min(j0 + reach + 1, nv - 1)):
-            for i in range(max(i0 - reach, 0), min(i0 + reach + 1, nu - 1)):
-                a = j * nu + i
-                b, c, d = a + 1, a + nu, a + nu + 1
-                ok, s, t = _inverse_bilinear(
-                    x[a, 0],
-                    x[a, 1],
-                    x[b, 0],
-                    x[b, 1],
-                    x[c, 0],
-                    x[c, 1],
-                    x[d, 0],
-                    x[d, 1],
-                    pts[p, 0],
-                    pts[p, 1],
-                )
-                if not ok:
-                    continue
-                z = (1 - t) * ((1 - s) * x[a, 2] + s * x[b, 2]) + t * (
-                    (1 - s) * x[c, 2] + s * x[d, 2]
-                )
-                if z > best:
-                    best = z
-                    cell[p] = j * (nu - 1) + i
-                    st[p, 0], st[p, 1], st[p, 2] = s, t, z
+        found, s, t, z = locate_in_block(
+            x,
+            nv,
+            nu,
+            max(j0 - reach, 0),
+            min(j0 + reach + 1, nv - 1),
+            max(i0 - reach, 0),
+            min(i0 + reach + 1, nu - 1),
+            pts[p, 0],
+            pts[p, 1],
+        )
+        cell[p] = found
+        if found >= 0:
+            st[p, 0], st[p, 1], st[p, 2] = s, t, z
 
 
 def _compile() -> tuple[Callable[..., None] | None, Callable[..., None] | None]:
@@ -347,7 +364,7 @@ def _compile() -> tuple[Callable[..., None] | None, Callable[..., None] | None]:
         return None, None
     jit = _numba.njit(cache=True, fastmath=False, boundscheck=False)
     global _laplacian2, _bend_forces, _project, _inverse_bilinear, _integrate, _keep_normal_part
-    global _floor_and_velocity
+    global _floor_and_velocity, locate_in_block
     _integrate = jit(_integrate)
     _floor_and_velocity = jit(_floor_and_velocity)
     _keep_normal_part = jit(_keep_normal_part)
@@ -355,6 +372,7 @@ def _compile() -> tuple[Callable[..., None] | None, Callable[..., None] | None]:
     _bend_forces = jit(_bend_forces)
     _project = jit(_project)
     _inverse_bilinear = jit(_inverse_bilinear)
+    locate_in_block = jit(locate_in_block)
     return jit(_substeps_py), jit(_locate_near_py)
 
 
