@@ -361,15 +361,9 @@ async def replay_run(
             client, tracker, ctl, geom, recorder=RunRecorder(log), events=EventSink(log=False)
         )
         await coord.setup()
-        async with asyncio.TaskGroup() as tg:
-            surface.start()
-            ctl.start = surface.t0
-            feeder = tg.create_task(surface.run(), name="surface physics")
-            try:
-                async with tracker:
-                    await coord.run(max_time_s=run.duration + 1.0)
-            finally:
-                feeder.cancel()
+        async with surface.feeding() as t0, tracker:
+            ctl.start = t0
+            await coord.run(max_time_s=run.duration + 1.0)
         surface.advance(asyncio.get_running_loop().time())
     traj = np.asarray(surface.trajectory, dtype=np.float64).reshape(-1, 4)
     simulated, error = _compare(run.track, traj, track_latency_s)

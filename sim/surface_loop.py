@@ -18,8 +18,9 @@ centre), mm, s; poses (δ rad, φ rad, r mm) with δ in the array frame.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import AsyncIterator, Callable, Mapping
 
 import numpy as np
 import numpy.typing as npt
@@ -163,3 +164,16 @@ class SurfaceLoop:
                 delay = 0.0
             await asyncio.sleep(delay)
             self.update(loop.time())
+
+    @contextlib.asynccontextmanager
+    async def feeding(self) -> AsyncIterator[float]:
+        """Start (physics time 0 now, unless started already) and feed poses in a
+        task (:meth:`run`) for the body of the ``async with``, which gets the loop
+        time of physics time 0 (:attr:`t0`, s); the task is cancelled after it."""
+        async with asyncio.TaskGroup() as tg:
+            self.start()
+            feeder = tg.create_task(self.run(), name="surface physics")
+            try:
+                yield self.t0
+            finally:
+                feeder.cancel()

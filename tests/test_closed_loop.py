@@ -132,6 +132,23 @@ async def test_tracker_sees_the_object_at_the_time_it_samples() -> None:
     assert (x, y) == pytest.approx(T00, abs=1e-6)  # flat plates until the first update
 
 
+@pytest.mark.asyncio
+@pytest.mark.looptime
+async def test_feeding_runs_the_pose_task_for_the_body_only() -> None:
+    physics = Surface25D(GEOM, seed=1)
+    physics.place_object("puck", *T00)
+    loop = SurfaceLoop(physics, ScriptedPoses(tilt_at=0.0), pose_rate_hz=50.0)
+    started = asyncio.get_running_loop().time()
+    async with loop.feeding() as t0:
+        assert t0 == started == loop.t0
+        await asyncio.sleep(0.2)
+        fed = loop.pose_updates
+    assert fed == 1 + 10  # the first poses at start, then one every 20 ms
+    await asyncio.sleep(0.2)
+    assert loop.pose_updates == fed  # the task is gone
+    assert physics.time == pytest.approx(0.2, abs=0.021)
+
+
 def test_bad_coupling_settings_are_refused_with_the_field_named() -> None:
     physics = Surface25D(GEOM)
     with pytest.raises(ClosedLoopError) as exc:
