@@ -93,7 +93,8 @@ def test_tile_identify_refuses_a_bad_interval_in_one_line(
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines
     assert "argument --seconds" in lines[0], lines[0]
-    assert "[0, 600] s" in lines[0] and repr(bad) in lines[0], lines[0]
+    assert "[0, 600] s" in lines[0], lines[0]
+    assert repr(bad) in lines[0], lines[0]
 
 
 def test_tile_identify_over_a_pty_on_a_second_run() -> None:
