@@ -49,7 +49,11 @@ def test_geometry_defaults_match_the_python_tile_and_array() -> None:
     assert _c_number(kin, r"g->half_leg = ([0-9.]+)f / 2.0f;") == tile.leg_length
     assert _c_number(kin, r"g->base_radius = ([0-9.]+)f;") == tile.base_radius
     assert tile.leg_azimuths == (math.pi / 3, math.pi, 5 * math.pi / 3)
-    assert "TN_PI / 3.0f, TN_PI, 5.0f * TN_PI / 3.0f" in kin
+    assert "TN_PI_F / 3.0f, TN_PI_F, 5.0f * TN_PI_F / 3.0f" in kin
+    angles = (FIRMWARE / "core" / "tn_angles.h").read_text(encoding="utf-8")
+    assert f32(_c_number(angles, r"#define TN_PI_F ([0-9.]+)f")) == f32(math.pi)
+    assert f32(_c_number(angles, r"#define TN_TWO_PI_F ([0-9.]+)f")) == f32(2 * math.pi)
+    assert f32(_c_number(angles, r"#define TN_HALF_PI_F ([0-9.]+)f")) == f32(math.pi / 2)
     assert (tile.theta_min, tile.theta_max) == (0.0, 7 * math.pi / 18)
     assert "g->theta_min = 0.0f;" in kin
     (hexa,) = re.findall(r"g->theta_max = (0x[0-9a-fp.+-]+)f;", kin)

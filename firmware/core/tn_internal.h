@@ -4,6 +4,7 @@
 #define TN_INTERNAL_H
 
 #include "tn_tile.h"
+#include "tn_angles.h"
 
 /* ---- what a handler returns (tilenet.agent.context.Reply / Refused) ---- */
 #define TN_ANSWER_NONE 0u    /* executed, no body: an Ack if the flag rule asks for one */

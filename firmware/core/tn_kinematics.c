@@ -3,14 +3,14 @@
 
 #include <math.h>
 
-#define TN_PI 3.14159265358979323846f
-#define TN_TWO_PI 6.28318530717958647692f
+#include "tn_angles.h"
+
 /* Below this sin φ the tilt direction is meaningless in single precision. */
 #define FLAT_EPS 1e-6f
 
 void tn_tile_geometry_default(tn_tile_geometry *g)
 {
-    static const float az[3] = {TN_PI / 3.0f, TN_PI, 5.0f * TN_PI / 3.0f};
+    static const float az[3] = {TN_PI_F / 3.0f, TN_PI_F, 5.0f * TN_PI_F / 3.0f};
     int i;
     g->half_leg = 140.0f / 2.0f;
     g->base_radius = 44.01f;
@@ -90,8 +90,8 @@ void tn_pose_from_joint_angles(const tn_tile_geometry *g, const float theta[3], 
         return;
     }
     d = atan2f(n[1], n[0]);
-    if (d < 0.0f) d += TN_TWO_PI;
-    if (d >= TN_TWO_PI) d = 0.0f;
+    if (d < 0.0f) d += TN_TWO_PI_F;
+    if (d >= TN_TWO_PI_F) d = 0.0f;
     *delta = d;
 }
 
@@ -104,9 +104,9 @@ static int sinusoid_roots(float p, float q, float k, float hi, float *out)
     psi = atan2f(q, p);
     base = asinf(k / rho);
     for (j = 0; j < 2; ++j) {
-        float phi = (j == 0 ? base : TN_PI - base) - psi;
-        while (phi < 0.0f) phi += TN_TWO_PI;
-        while (phi >= TN_TWO_PI) phi -= TN_TWO_PI;
+        float phi = (j == 0 ? base : TN_PI_F - base) - psi;
+        while (phi < 0.0f) phi += TN_TWO_PI_F;
+        while (phi >= TN_TWO_PI_F) phi -= TN_TWO_PI_F;
         if (phi > 0.0f && phi < hi) out[n++] = phi;
     }
     return n;
@@ -253,8 +253,8 @@ float tn_vibration_amplitude(const tn_tile_geometry *g, float delta, float phi, 
         float rho = g->half_leg * sqrtf(a_i[i] * a_i[i] + b * b);
         float psi = atan2f(a_i[i], b);
         /* θ = asin(s) − ψ grows with s, and s grows with r: the limits bound r. */
-        float s_lo = g->theta_min + psi > -0.5f * TN_PI ? sinf(g->theta_min + psi) : -1.0f;
-        float s_hi = g->theta_max + psi < 0.5f * TN_PI ? sinf(g->theta_max + psi) : 1.0f;
+        float s_lo = g->theta_min + psi > -0.5f * TN_PI_F ? sinf(g->theta_min + psi) : -1.0f;
+        float s_hi = g->theta_max + psi < 0.5f * TN_PI_F ? sinf(g->theta_max + psi) : 1.0f;
         float r_lo = r_at(g, a_i[i], rho, s_lo), r_hi = r_at(g, a_i[i], rho, s_hi);
         if (r_lo > lo) lo = r_lo;
         if (r_hi < hi) hi = r_hi;

@@ -6,14 +6,10 @@
 #include "tn_internal.h"
 #include "tn_strain.h"
 
-#define PI_F 3.14159265358979323846f
-#define TWO_PI_F 6.28318530717958647692f
-#define HALF_PI_F 1.57079632679489661923f
-
 static float wrap_pi(float a)
 {
-    while (a >= PI_F) a -= TWO_PI_F;
-    while (a < -PI_F) a += TWO_PI_F;
+    while (a >= TN_PI_F) a -= TN_TWO_PI_F;
+    while (a < -TN_PI_F) a += TN_TWO_PI_F;
     return a;
 }
 
@@ -24,7 +20,7 @@ static float clampf(float x, float lo, float hi)
 
 static float yaw_rad(const tn_tile *t)
 {
-    return (float)t->yaw * HALF_PI_F;
+    return (float)t->yaw * TN_HALF_PI_F;
 }
 
 void tn_pose_from_theta(const tn_tile *t, const float theta[3], float pose[3])
@@ -33,7 +29,7 @@ void tn_pose_from_theta(const tn_tile *t, const float theta[3], float pose[3])
     tn_pose_from_joint_angles(&t->geometry, theta, &d, &p, &r);
     /* Clamped into the wire ranges: δ [−π, π), φ [0, π/2], r [0, 500] mm. */
     pose[0] = p < 1e-6f ? 0.0f : wrap_pi(d + yaw_rad(t));
-    pose[1] = clampf(p, 0.0f, HALF_PI_F);
+    pose[1] = clampf(p, 0.0f, TN_HALF_PI_F);
     pose[2] = clampf(r, 0.0f, 500.0f);
 }
 
@@ -49,7 +45,7 @@ void tn_read_encoders(tn_tile *t, float reading[3])
                (int32_t)TN_ENCODER_COUNTS;
         if (diff >= (int32_t)(TN_ENCODER_COUNTS / 2u)) diff -= (int32_t)TN_ENCODER_COUNTS;
         if (t->calibration.reversed[i]) diff = -diff;
-        reading[i] = (invalid & (1u << i)) ? NAN : (float)diff * (TWO_PI_F / (float)TN_ENCODER_COUNTS);
+        reading[i] = (invalid & (1u << i)) ? NAN : (float)diff * TN_RAD_PER_COUNT;
     }
 }
 
@@ -76,8 +72,8 @@ tn_reply tn_solve_pose(tn_tile *t, float delta, float phi, float r, bool saturat
 {
     float delta_tile = delta - yaw_rad(t), phi_taken;
     uint8_t reason;
-    while (delta_tile < 0.0f) delta_tile += TWO_PI_F;
-    while (delta_tile >= TWO_PI_F) delta_tile -= TWO_PI_F;
+    while (delta_tile < 0.0f) delta_tile += TN_TWO_PI_F;
+    while (delta_tile >= TN_TWO_PI_F) delta_tile -= TN_TWO_PI_F;
     reason = tn_joint_angles_from_pose(&t->geometry, delta_tile, phi, r, theta, NULL);
     pose[0] = delta;
     pose[2] = r;

@@ -5,16 +5,14 @@
 #include <string.h>
 
 #include "generated/tn_catalogue.h"
-
-#define PI_F 3.14159265358979323846f
-#define TWO_PI_F 6.28318530717958647692f
+#include "tn_angles.h"
 
 /* |diff| wrapped into [−π, π), rad. */
 static float wrapped_abs(float diff)
 {
-    float d = fmodf(diff + PI_F, TWO_PI_F);
-    if (d < 0.0f) d += TWO_PI_F;
-    return fabsf(d - PI_F);
+    float d = fmodf(diff + TN_PI_F, TN_TWO_PI_F);
+    if (d < 0.0f) d += TN_TWO_PI_F;
+    return fabsf(d - TN_PI_F);
 }
 
 bool tn_readings_valid(const float reading[3])
@@ -43,7 +41,7 @@ static bool encoder_implausible(const tn_motor_watch *w, int i, float reading, f
     if (!isfinite(reading)) return true;
     if (!w->have_last) return false;
     bound = TN_MAX_JOINT_SPEED * dt_s +
-            (float)TN_ENCODER_SLACK_COUNTS * (TWO_PI_F / (float)TN_ENCODER_COUNTS);
+            (float)TN_ENCODER_SLACK_COUNTS * TN_RAD_PER_COUNT;
     return wrapped_abs(reading - w->last_reading[i]) > bound;
 }
 

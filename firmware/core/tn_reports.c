@@ -4,11 +4,9 @@
 
 #include "tn_internal.h"
 
-#define PI_F 3.14159265358979323846f
-
 static float clip_pi(float x)
 {
-    return x < -PI_F ? -PI_F : x > PI_F ? PI_F : x;
+    return x < -TN_PI_F ? -TN_PI_F : x > TN_PI_F ? TN_PI_F : x;
 }
 
 static uint8_t mode_of(const tn_tile *t)

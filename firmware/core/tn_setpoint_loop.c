@@ -11,8 +11,7 @@ static void command_motors(tn_tile *t)
     float shaft[3], vel[3];
     int i;
     for (i = 0; i < 3; ++i) {
-        float zero = (float)t->calibration.zero[i] * (6.28318530717958647692f /
-                                                      (float)TN_ENCODER_COUNTS);
+        float zero = (float)t->calibration.zero[i] * TN_RAD_PER_COUNT;
         float dir = t->calibration.reversed[i] ? -1.0f : 1.0f;
         shaft[i] = zero + dir * t->setpoint.theta[i];
         vel[i] = dir * t->setpoint.velocity_ff[i];

@@ -4,8 +4,9 @@
 #include <math.h>
 #include <string.h>
 
+#include "tn_angles.h"
+
 #define LIMIT_TOL 1e-6f
-#define TWO_PI 6.28318530717958647692f
 
 static float seconds_since(uint64_t now_us, uint64_t start_us)
 {
@@ -151,7 +152,7 @@ uint8_t tn_gen_vibrate(tn_setpoint_generator *g, uint64_t now_us, float amplitud
     vib.r = r;
     vib.amplitude = allowed;
     vib.requested = amplitude;
-    vib.omega = TWO_PI * frequency;
+    vib.omega = TN_TWO_PI_F * frequency;
     vib.period_us = (uint32_t)(1e6f / frequency + 0.5f);
     vib.start_us = now_us + (uint64_t)(g->traj.duration * 1e6f + 0.5f);
     memcpy(vib.centre_theta, centre, sizeof centre);

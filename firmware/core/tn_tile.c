@@ -115,8 +115,7 @@ void tn_tile_final_hold(tn_tile *t, uint64_t now_us)
         float shaft[3], vel[3];
         int i;
         for (i = 0; i < 3; ++i) {
-            float zero = (float)t->calibration.zero[i] *
-                         (6.28318530717958647692f / (float)TN_ENCODER_COUNTS);
+            float zero = (float)t->calibration.zero[i] * TN_RAD_PER_COUNT;
             float dir = t->calibration.reversed[i] ? -1.0f : 1.0f;
             shaft[i] = zero + dir * t->setpoint.theta[i];
             vel[i] = 0.0f;

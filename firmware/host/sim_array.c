@@ -11,10 +11,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../core/tn_angles.h"
+
 #define MOTOR_P 50.0f           /* 1/s, angle loop gain (assumption, see above) */
 #define MOTOR_VLIMIT 20.0f      /* rad/s */
 #define MOTOR_SUBSTEP_US 500u
-#define LSB (6.28318530717958647692f / (float)TN_ENCODER_COUNTS)
+#define LSB TN_RAD_PER_COUNT
 
 static sim_tile *tile_at(sim_array *a, int r, int c)
 {
