@@ -120,6 +120,9 @@ float tn_start_stream(tn_tile *t, float rate, uint16_t dst, uint64_t now);
 /* setpoint loop (tn_setpoint_loop.c): setpoint_loop.tick / housekeeping / watchdog_trip */
 void tn_tick(tn_tile *t, uint64_t now);
 void tn_housekeeping(tn_tile *t, uint64_t now);
+/* Command the motors to the setpoint through the calibration (zero offset, direction);
+ * `feedforward` false commands zero velocity. */
+void tn_command_motors(tn_tile *t, bool feedforward);
 void tn_watchdog_trip(tn_tile *t, uint64_t now);
 void tn_motor_fault_trip(tn_tile *t, uint64_t now);
 void tn_indicate(tn_tile *t, uint64_t now); /* the Identify blink, from the tick */

@@ -6,7 +6,7 @@
 
 #include "tn_internal.h"
 
-static void command_motors(tn_tile *t)
+void tn_command_motors(tn_tile *t, bool feedforward)
 {
     float shaft[3], vel[3];
     int i;
@@ -14,7 +14,7 @@ static void command_motors(tn_tile *t)
         float zero = (float)t->calibration.zero[i] * TN_RAD_PER_COUNT;
         float dir = t->calibration.reversed[i] ? -1.0f : 1.0f;
         shaft[i] = zero + dir * t->setpoint.theta[i];
-        vel[i] = dir * t->setpoint.velocity_ff[i];
+        vel[i] = feedforward ? dir * t->setpoint.velocity_ff[i] : 0.0f;
     }
     t->hal->motor_command(t->hal->ctx, shaft, vel);
 }
@@ -70,7 +70,7 @@ void tn_tick(tn_tile *t, uint64_t now)
     if (t->pending.active && now >= t->pending.start_us) tn_start_committed(t, now);
     tn_gen_tick(&t->gen, now, &t->setpoint);
     t->have_setpoint = true;
-    command_motors(t);
+    tn_command_motors(t, true);
     read_and_check(t, now);
     t->counters.ticks += 1u;
     if (tn_watchdog_check(&t->watchdog, now)) tn_watchdog_trip(t, now);

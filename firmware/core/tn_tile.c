@@ -111,15 +111,5 @@ void tn_tile_final_hold(tn_tile *t, uint64_t now_us)
     tn_hold_measured(t, now_us);
     tn_gen_tick(&t->gen, now_us, &t->setpoint);
     t->have_setpoint = true;
-    {
-        float shaft[3], vel[3];
-        int i;
-        for (i = 0; i < 3; ++i) {
-            float zero = (float)t->calibration.zero[i] * TN_RAD_PER_COUNT;
-            float dir = t->calibration.reversed[i] ? -1.0f : 1.0f;
-            shaft[i] = zero + dir * t->setpoint.theta[i];
-            vel[i] = 0.0f;
-        }
-        t->hal->motor_command(t->hal->ctx, shaft, vel);
-    }
+    tn_command_motors(t, false); /* no velocity feed-forward: the core stops here */
 }
