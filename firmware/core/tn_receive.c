@@ -89,19 +89,22 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
     const tn_type_info *info = tn_type_info_of(msg->h.type);
     tn_handler handler = tn_handler_of(msg->h.type);
     tn_body answer;
-    bool answered, dedup, repeat = false;
+    bool answered, filtered, dedup, repeat = false;
     uint32_t crc = 0;
     if ((msg->h.flags & TN_FLAG_RESPONSE) || info == NULL || handler == NULL) {
         t->counters.responses_ignored += 1u;
         return;
     }
-    /* Only commands are cached: a repeated query is answered afresh (tn_reply_cache.h). */
-    dedup = info->dedup && !info->query && msg->h.dst != TN_ADDR_BROADCAST;
-    if (dedup) {
-        tn_reply_entry *e;
+    /* A unicast request under the duplicate rule is known by (src, seq, type, body CRC).
+     * Only commands are cached: a repeated query is answered afresh (tn_reply_cache.h). */
+    filtered = info->dedup && msg->h.dst != TN_ADDR_BROADCAST;
+    dedup = filtered && !info->query;
+    if (filtered) {
         crc = tn_crc32(0, raw + TN_HEADER_SIZE, (size_t)msg->raw_len - TN_HEADER_SIZE - TN_CRC_SIZE);
-        e = tn_reply_cache_lookup(&t->replies, msg->h.src, msg->h.seq, msg->h.type, crc,
-                                  now_ms(now));
+    }
+    if (dedup) {
+        tn_reply_entry *e = tn_reply_cache_lookup(&t->replies, msg->h.src, msg->h.seq,
+                                                  msg->h.type, crc, now_ms(now));
         if (e != NULL) {
             t->counters.duplicates += 1u;
             if (e->reply_type != 0u && tn_body_decode(e->reply_type, e->reply, e->reply_len,
@@ -111,8 +114,7 @@ static void deliver(tn_tile *t, uint8_t port, const tn_message *msg, const uint8
             return;
         }
     }
-    if (info->dedup && info->query && msg->h.dst != TN_ADDR_BROADCAST) {
-        crc = tn_crc32(0, raw + TN_HEADER_SIZE, (size_t)msg->raw_len - TN_HEADER_SIZE - TN_CRC_SIZE);
+    if (filtered && info->query) {
         repeat = tn_query_seen(&t->queries, msg->h.src, msg->h.seq, msg->h.type, crc, now_ms(now));
         if (repeat) t->counters.duplicates += 1u;
     }
