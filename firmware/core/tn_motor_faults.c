@@ -35,25 +35,24 @@ static uint8_t latch(tn_motor_watch *w, uint8_t fault, int joint)
     return fault;
 }
 
-static bool encoder_implausible(const tn_motor_watch *w, int i, float reading, float dt_s)
+/* `bound`: the largest plausible change since the last reading, rad. */
+static bool encoder_implausible(const tn_motor_watch *w, int i, float reading, float bound)
 {
-    float bound;
     if (!isfinite(reading)) return true;
     if (!w->have_last) return false;
-    bound = TN_MAX_JOINT_SPEED * dt_s +
-            (float)TN_ENCODER_SLACK_COUNTS * TN_RAD_PER_COUNT;
     return wrapped_abs(reading - w->last_reading[i]) > bound;
 }
 
 uint8_t tn_motor_watch_check(tn_motor_watch *w, const float commanded[3], const float reading[3],
                              uint64_t now, bool energised)
 {
-    float dt_s;
+    float bound;
     int i;
     if (w->fault) return 0u;
-    dt_s = (float)(now - w->last_us) * 1e-6f;
+    bound = TN_MAX_JOINT_SPEED * ((float)(now - w->last_us) * 1e-6f) +
+            (float)TN_ENCODER_SLACK_COUNTS * TN_RAD_PER_COUNT;
     for (i = 0; i < 3; ++i) {
-        if (encoder_implausible(w, i, reading[i], dt_s)) return latch(w, TN_FAULT_ENCODER, i);
+        if (encoder_implausible(w, i, reading[i], bound)) return latch(w, TN_FAULT_ENCODER, i);
     }
     memcpy(w->last_reading, reading, sizeof w->last_reading);
     w->have_last = true;
