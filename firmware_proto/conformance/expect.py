@@ -28,10 +28,17 @@ __all__ = [
 FRAME_REPLY_WAIT_S = 1.0
 
 
-async def expect_frame_pong(ep: Endpoint, message: m.Message, frame: bytes, rule: str) -> m.Pong:
+async def expect_frame_pong(
+    ep: Endpoint,
+    message: m.Message,
+    frame: bytes,
+    rule: str,
+    what: str = "reply to a valid Ping",
+) -> m.Pong:
     """Send ``frame`` (carrying the Ping ``message``) and require ``Pong`` with its nonce.
 
-    ``rule`` is a clause key (``"framing.resync"``), looked up for the failure.
+    ``rule`` is a clause key (``"framing.resync"``), looked up for the failure; ``what``
+    names the reply in it.
     """
     reply = await ep.session.exchange_frame(
         frame,
@@ -44,7 +51,7 @@ async def expect_frame_pong(ep: Endpoint, message: m.Message, frame: bytes, rule
     nonce = message.body.nonce
     got = None if reply is None else reply.body
     if not (isinstance(got, m.Pong) and got.nonce == nonce):
-        require(False, clause(rule), "reply to a valid Ping", expected=f"Pong({nonce})", got=got)
+        require(False, clause(rule), what, expected=f"Pong({nonce})", got=got or "no reply")
     assert isinstance(got, m.Pong)
     return got
 

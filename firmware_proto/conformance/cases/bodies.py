@@ -6,7 +6,7 @@ from firmware_proto import messages as m
 from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
-from firmware_proto.conformance.expect import FRAME_REPLY_WAIT_S, expect_frame_nack
+from firmware_proto.conformance.expect import expect_frame_nack, expect_frame_pong
 from firmware_proto.conformance.frames import header_for, raw_frame
 from firmware_proto.enums import NackCode
 from firmware_proto.header import Flags
@@ -66,22 +66,12 @@ async def bad_body(ep: Endpoint) -> None:
     title="every integer width of the canonical msgpack set is accepted (Ping nonce 5 → Pong 5)",
 )
 async def canonical_encoding(ep: Endpoint) -> None:
-    rule = clause("messages.body")
     for what, payload in CANONICAL_PING_BODIES.items():
         template = ep.session.make(m.Ping(5), dst=ep.root)
-        frame = raw_frame(header_for(template), payload)
-        reply = await ep.session.exchange_frame(
-            frame,
-            seq=template.seq,
-            dst=ep.root,
-            request_type=m.Ping.TYPE,
-            wait_s=FRAME_REPLY_WAIT_S,
-        )
-        got = None if reply is None else reply.body
-        require(
-            isinstance(got, m.Pong) and got.nonce == 5,
-            rule,
+        await expect_frame_pong(
+            ep,
+            template,
+            raw_frame(header_for(template), payload),
+            "messages.body",
             f"reply to a Ping whose nonce is a {what} ({payload.hex()})",
-            expected="Pong(nonce=5)",
-            got=got or "no reply",
         )
