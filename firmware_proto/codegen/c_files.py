@@ -93,6 +93,20 @@ def _enum_defines(
     )
 
 
+def _type_cases(types: Iterable[type[Body]], with_fields: str, empty: str) -> list[str]:
+    """The ``case TN_TYPE_…:`` lines of a body switch, one per type.
+
+    ``with_fields`` is the statement for a type with fields (``{s}`` is its snake name),
+    ``empty`` the one for a type whose body is the empty array.
+    """
+    lines = []
+    for cls in types:
+        s = snake(cls.__name__)
+        statement = with_fields.format(s=s) if cls.FIELDS else empty
+        lines.append(f"    case TN_TYPE_{s.upper()}: {statement} break;")
+    return lines
+
+
 def _state_report_bytes() -> int:
     return max(budget.wire_bytes(m) for m in examples() if m.type == 0x22)
 
@@ -349,12 +363,7 @@ def source_text() -> str:
         "    out->type = type;",
         "    switch (type) {",
     ]
-    for cls in types:
-        s = snake(cls.__name__)
-        if cls.FIELDS:
-            lines.append(f"    case TN_TYPE_{s.upper()}: ok = dec_{s}(&r, &out->as.{s}); break;")
-        else:
-            lines.append(f"    case TN_TYPE_{s.upper()}: ok = tn_mp_get_array(&r, 0u); break;")
+    lines += _type_cases(types, "ok = dec_{s}(&r, &out->as.{s});", "ok = tn_mp_get_array(&r, 0u);")
     lines += [
         "    default: ok = false; break;",
         "    }",
@@ -367,12 +376,7 @@ def source_text() -> str:
         "    tn_mp_writer_init(&w, out, cap);",
         "    switch (body->type) {",
     ]
-    for cls in types:
-        s = snake(cls.__name__)
-        if cls.FIELDS:
-            lines.append(f"    case TN_TYPE_{s.upper()}: enc_{s}(&w, &body->as.{s}); break;")
-        else:
-            lines.append(f"    case TN_TYPE_{s.upper()}: tn_mp_put_array(&w, 0u); break;")
+    lines += _type_cases(types, "enc_{s}(&w, &body->as.{s});", "tn_mp_put_array(&w, 0u);")
     lines += [
         "    default: return 0;",
         "    }",
