@@ -278,16 +278,15 @@ class Decoder:
         """Consume ``data``; return the messages and protocol errors it completed, in order."""
         data = bytes(data)
         n = len(data)
-        # Fast path for the usual Link.receive chunk: exactly one whole frame.
-        one_frame = 1 < n <= MAX_ENCODED_BYTES + 1 and data.find(DELIMITER) == n - 1
-        if one_frame and not self._buf and not self._skipping:
-            result = decode_frame(data[:-1])
-            counters = self.counters
-            if isinstance(result, Message):
-                counters["frames"] += 1
-            else:
-                counters[result.kind] += 1
-            return [result]
+        # Fast path for the usual Link.receive chunk: exactly one whole frame (the cheap
+        # state checks first: with bytes held the search would be done twice).
+        if (
+            not self._buf
+            and not self._skipping
+            and 1 < n <= MAX_ENCODED_BYTES + 1
+            and data.find(DELIMITER) == n - 1
+        ):
+            return [self._decode(data[:-1])]
         return self._feed_stream(data)
 
     def _feed_stream(self, data: bytes) -> list[Message | ProtocolError]:
