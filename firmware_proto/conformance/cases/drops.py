@@ -10,6 +10,7 @@ from firmware_proto.addresses import tile_address, tile_coord
 from firmware_proto.conformance.case import case, require
 from firmware_proto.conformance.clauses import clause
 from firmware_proto.conformance.endpoint import Endpoint
+from firmware_proto.conformance.expect import expect_pong_from
 from firmware_proto.conformance.topology import manhattan
 from firmware_proto.enums import NackCode
 from firmware_proto.header import Flags
@@ -60,13 +61,12 @@ async def hop_limit(ep: Endpoint) -> None:
     rule = clause("forwarding.drops")
     far = ep.topology.farthest
     distance = manhattan(ep.root, far)
-    reached, _ = await _ping(ep, far, distance, 0x4090_0001)
-    require(
-        isinstance(reached.body, m.Pong) and reached.src == far,
+    reach = ep.session.make(m.Ping(0x4090_0001), dst=far, flags=Flags.ACK_REQUESTED)
+    await expect_pong_from(
+        ep,
+        dataclasses.replace(reach, hop_limit=distance),
         rule,
-        f"reply to a Ping with hop_limit = its distance {distance}",
-        expected=f"Pong from {tile_coord(far)}",
-        got=f"{reached.body!r} from {tile_coord(reached.src)}",
+        f"reply to a Ping to {tile_coord(far)} with hop_limit = its distance {distance}",
     )
     before = await _route_drops(ep)
     reply, sends = await _ping(ep, far, distance - 1, 0x4090_0002)
