@@ -310,14 +310,17 @@ class _Request:
         request = None if self.message is None else self.message.body
         if isinstance(request, m.Ping) and isinstance(body, m.Pong) and body.nonce != request.nonce:
             return False
-        if self.dst == LOCAL or reply.src == self.dst:
+        if self.from_destination(reply):
             return True
         # A forwarder on the way may refuse a frame it cannot pass on.
         return isinstance(body, m.Nack) and body.code in _FORWARDER_CODES
 
-    def is_stale(self, reply: m.Message) -> bool:
-        """From our destination with our seq, but answering another request."""
-        return (self.dst == LOCAL or reply.src == self.dst) and not self.accepts(reply)
+    def from_destination(self, reply: m.Message) -> bool:
+        """``reply`` comes from the tile this request was sent to (any tile for LOCAL).
+
+        With our seq but not accepted, it answers another request: it is stale.
+        """
+        return self.dst == LOCAL or reply.src == self.dst
 
 
 @dataclass(slots=True)
@@ -510,7 +513,7 @@ class HostExchange:
     def on_frame(self, item: m.Message | bytes, now: float) -> FrameEvent:
         """Classify one received frame (a decoded Message, or one whole frame's bytes)."""
         if isinstance(item, bytes):
-            block = item[:-1] if item[-1:] == bytes([DELIMITER]) else item
+            block = item[:-1] if item and item[-1] == DELIMITER else item
             decoded = decode_frame(block)
             if not isinstance(decoded, m.Message):
                 return Undecodable(decoded)
@@ -537,7 +540,7 @@ class HostExchange:
                 stats.replies += 1
                 self._remember(reply, request)
                 return Matched(request.key, reply)
-            if request.is_stale(reply) and key not in self._answered:
+            if request.from_destination(reply) and key not in self._answered:
                 stats.stale_replies += 1
                 stats.unsolicited += 1
                 request.stale = True
