@@ -90,38 +90,40 @@ static void plan_to_centre(tn_setpoint_generator *g)
     }
 }
 
-void tn_gen_hold(tn_setpoint_generator *g, uint64_t now_us)
+/* Decelerate from the state at now_us at acc_max to rest; at rest already, hold there. */
+static void plan_stop_here(tn_setpoint_generator *g, uint64_t now_us)
 {
     float q[3], v[3];
+    state(g, now_us, q, v);
+    if (!tn_plan_stop(&g->traj, q, v, g->acc_max)) tn_plan_hold(&g->traj, g->last_theta);
+}
+
+void tn_gen_hold(tn_setpoint_generator *g, uint64_t now_us)
+{
     if (g->mode == TN_GEN_ESTOP) return;
     if (vibrating(g, now_us)) {
         plan_to_centre(g);
     } else {
-        state(g, now_us, q, v);
-        if (!tn_plan_stop(&g->traj, q, v, g->acc_max)) tn_plan_hold(&g->traj, g->last_theta);
+        plan_stop_here(g, now_us);
     }
     start(g, TN_GEN_HOLD, now_us);
 }
 
 void tn_gen_emergency_stop(tn_setpoint_generator *g, uint64_t now_us)
 {
-    float q[3], v[3];
     if (g->mode == TN_GEN_ESTOP) return;
     if (vibrating(g, now_us)) {
         tn_plan_hold(&g->traj, g->last_theta);
     } else {
-        state(g, now_us, q, v);
-        if (!tn_plan_stop(&g->traj, q, v, g->acc_max)) tn_plan_hold(&g->traj, g->last_theta);
+        plan_stop_here(g, now_us);
     }
     start(g, TN_GEN_ESTOP, now_us);
 }
 
 void tn_gen_release(tn_setpoint_generator *g, uint64_t now_us)
 {
-    float q[3], v[3];
     if (g->mode != TN_GEN_ESTOP && g->fault == TN_SETPOINT_OK) return;
-    state(g, now_us, q, v);
-    if (!tn_plan_stop(&g->traj, q, v, g->acc_max)) tn_plan_hold(&g->traj, g->last_theta);
+    plan_stop_here(g, now_us);
     start(g, TN_GEN_HOLD, now_us);
 }
 
