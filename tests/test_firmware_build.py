@@ -13,6 +13,11 @@ from firmware_build import FIRMWARE, OUT, build
 #: Per-tile RAM budget (issue 9: a Teensy 4.0 has 1 MB; one tile per board).
 RAM_BUDGET = 64 * 1024
 CORE = [*sorted((FIRMWARE / "core").glob("*.c")), FIRMWARE / "core/generated/tn_catalogue.c"]
+#: The core's headers: their macros and inline code are compiled into every file that uses them.
+CORE_HEADERS = [
+    *sorted((FIRMWARE / "core").glob("*.h")),
+    *sorted(FIRMWARE.glob("core/generated/*.h")),
+]
 
 
 def test_c_unit_tests_pass() -> None:
@@ -27,7 +32,8 @@ def test_core_uses_no_heap_no_os_and_no_double() -> None:
         r"\b(malloc|calloc|realloc|free|printf|fprintf|fopen|pthread_\w+|sleep|usleep|time)\s*\("
         r"|\bdouble\b|#include <(stdio|stdlib|pthread|unistd)\.h>"
     )
-    for path in CORE:
+    assert CORE_HEADERS
+    for path in [*CORE, *CORE_HEADERS]:
         text = re.sub(r"/\*.*?\*/", "", path.read_text(encoding="utf-8"), flags=re.S)
         found = banned.search(text)
         assert found is None, f"{path.name}: {found.group(0) if found else ''}"
