@@ -7,6 +7,7 @@ In-process ``sim://`` endpoints in virtual time, as ``test_conformance_suite.py`
 from __future__ import annotations
 
 import pytest
+from conformance_runs import not_passed, run_sim
 
 from firmware_proto.conformance.endpoint import SuiteOptions
 from firmware_proto.conformance.runner import Outcome, SuiteResult, run_suite_sync, select_cases
@@ -28,14 +29,7 @@ NEW_CASES = [
 
 
 def _run(url: str, faults: AgentFaults | None = None) -> SuiteResult:
-    options: dict[str, object] = {}
-    if faults is not None:
-        options["config"] = VirtualArrayConfig(all_faults=faults)
-    return run_suite_sync(SuiteOptions(url, link_options=options), select_cases(NEW_CASES))
-
-
-def _not_passed(suite: SuiteResult) -> dict[str, str]:
-    return {r.case.id: r.message for r in suite.results if r.outcome is not Outcome.PASSED}
+    return run_sim(url, faults, select_cases(NEW_CASES))
 
 
 _MULTI = {"forwarding.hop_limit", "motion.strain_limit", "forwarding.look_ahead"}
@@ -52,7 +46,7 @@ def test_healthy_agent_passes_the_new_cases(url: str, skips: set[str]) -> None:
     )
     skipped = {r.case.id for r in suite.results if r.outcome is Outcome.SKIPPED}
     assert skipped == skips
-    failed = {k: v for k, v in _not_passed(suite).items() if k not in skipped}
+    failed = {k: v for k, v in not_passed(suite).items() if k not in skipped}
     assert not failed
 
 
@@ -71,9 +65,9 @@ def test_healthy_agent_passes_the_new_cases(url: str, skips: set[str]) -> None:
 def test_each_broken_agent_fails_its_new_case(fault: str, expected: set[str]) -> None:
     suite = _run("sim://2x3", AgentFaults(**{fault: True}))
     failed = {r.case.id for r in suite.results if r.outcome is Outcome.FAILED}
-    assert failed == expected, _not_passed(suite)
+    assert failed == expected, not_passed(suite)
     errors = {r.case.id for r in suite.results if r.outcome is Outcome.ERROR}
-    assert not errors, _not_passed(suite)
+    assert not errors, not_passed(suite)
 
 
 def test_an_agent_without_look_ahead_fails_the_look_ahead_case() -> None:

@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
+from conformance_runs import not_passed, run_sim
 
 from firmware_proto.addresses import BROADCAST
 from firmware_proto.codec import Decoder, encode
@@ -28,7 +29,7 @@ from firmware_proto.link import register_scheme
 from firmware_proto.link.registry import _registered
 from firmware_proto.messages import Message
 from sim.link_scheme import parse_sim_url
-from sim.virtual_array import VirtualArrayConfig, open_sim_array_link
+from sim.virtual_array import open_sim_array_link
 from tilenet.agent import AgentFaults
 
 MULTI_TILE = {
@@ -41,23 +42,12 @@ MULTI_TILE = {
 }
 
 
-def run(url: str, faults: AgentFaults | None = None) -> SuiteResult:
-    options: dict[str, object] = {}
-    if faults is not None:
-        options["config"] = VirtualArrayConfig(all_faults=faults)
-    return run_suite_sync(SuiteOptions(url, link_options=options))
-
-
 def outcomes(suite: SuiteResult) -> dict[str, Outcome]:
     return {r.case.id: r.outcome for r in suite.results}
 
 
-def not_passed(suite: SuiteResult) -> dict[str, str]:
-    return {r.case.id: r.message for r in suite.results if r.outcome is not Outcome.PASSED}
-
-
 def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
-    suite = run("sim://1x1")
+    suite = run_sim("sim://1x1")
     assert suite.virtual_time
     assert suite.shape == (1, 1)
     got = outcomes(suite)
@@ -68,7 +58,7 @@ def test_healthy_1x1_passes_and_skips_multi_tile_cases() -> None:
 
 
 def test_healthy_4x4_passes_every_case() -> None:
-    suite = run("sim://4x4")
+    suite = run_sim("sim://4x4")
     assert suite.shape == (4, 4)
     assert len(suite.results) == len(all_cases())  # one result per case, none lost
     assert not not_passed(suite)
@@ -124,7 +114,7 @@ def test_rotated_tiles_pass_the_frame_dependent_cases() -> None:
     ],
 )
 def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected: set[str]) -> None:
-    suite = run(url, AgentFaults(**{fault: True}))
+    suite = run_sim(url, AgentFaults(**{fault: True}))
     failed = {k for k, v in outcomes(suite).items() if v is Outcome.FAILED}
     assert failed == expected, not_passed(suite)
     errors = {k for k, v in outcomes(suite).items() if v is Outcome.ERROR}
@@ -151,7 +141,7 @@ def test_each_faulty_agent_fails_exactly_its_case(url: str, fault: str, expected
     ],
 )
 def test_each_faulty_agent_fails_its_case_on_4x4(fault: str, expected: set[str]) -> None:
-    suite = run("sim://4x4", AgentFaults(**{fault: True}))
+    suite = run_sim("sim://4x4", AgentFaults(**{fault: True}))
     failed = {k for k, v in outcomes(suite).items() if v is not Outcome.PASSED}
     assert failed == expected, not_passed(suite)
 
