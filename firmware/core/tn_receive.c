@@ -221,15 +221,8 @@ void tn_on_error(tn_tile *t, uint8_t port, uint8_t kind, tn_message *msg, uint8_
     if (h->dst == TN_ADDR_LOCAL || h->dst == t->address) {
         if (!(h->flags & TN_FLAG_RESPONSE)) {
             tn_body b;
-            tn_header rh;
-            memset(&rh, 0, sizeof rh);
-            rh.flags = TN_FLAG_RESPONSE;
-            rh.seq = h->seq;
-            rh.src = t->address;
-            rh.dst = h->src;
-            rh.hop_limit = TN_DEFAULT_HOP_LIMIT;
             nack_for_error(kind, h, &b);
-            tn_reply_route(t, port, h->dst == TN_ADDR_LOCAL, &rh, &b);
+            tn_reply_to(t, port, msg, &b);
         }
         return;
     }
