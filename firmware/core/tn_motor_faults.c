@@ -5,16 +5,14 @@
 #include <string.h>
 
 #include "generated/tn_catalogue.h"
-
-#define PI_F 3.14159265358979323846f
-#define TWO_PI_F 6.28318530717958647692f
+#include "tn_angles.h"
 
 /* |diff| wrapped into [−π, π), rad. */
 static float wrapped_abs(float diff)
 {
-    float d = fmodf(diff + PI_F, TWO_PI_F);
-    if (d < 0.0f) d += TWO_PI_F;
-    return fabsf(d - PI_F);
+    float d = fmodf(diff + TN_PI_F, TN_TWO_PI_F);
+    if (d < 0.0f) d += TN_TWO_PI_F;
+    return fabsf(d - TN_PI_F);
 }
 
 bool tn_readings_valid(const float reading[3])
@@ -37,25 +35,24 @@ static uint8_t latch(tn_motor_watch *w, uint8_t fault, int joint)
     return fault;
 }
 
-static bool encoder_implausible(const tn_motor_watch *w, int i, float reading, float dt_s)
+/* `bound`: the largest plausible change since the last reading, rad. */
+static bool encoder_implausible(const tn_motor_watch *w, int i, float reading, float bound)
 {
-    float bound;
     if (!isfinite(reading)) return true;
     if (!w->have_last) return false;
-    bound = TN_MAX_JOINT_SPEED * dt_s +
-            (float)TN_ENCODER_SLACK_COUNTS * (TWO_PI_F / (float)TN_ENCODER_COUNTS);
     return wrapped_abs(reading - w->last_reading[i]) > bound;
 }
 
 uint8_t tn_motor_watch_check(tn_motor_watch *w, const float commanded[3], const float reading[3],
                              uint64_t now, bool energised)
 {
-    float dt_s;
+    float bound;
     int i;
     if (w->fault) return 0u;
-    dt_s = (float)(now - w->last_us) * 1e-6f;
+    bound = TN_MAX_JOINT_SPEED * ((float)(now - w->last_us) * 1e-6f) +
+            (float)TN_ENCODER_SLACK_COUNTS * TN_RAD_PER_COUNT;
     for (i = 0; i < 3; ++i) {
-        if (encoder_implausible(w, i, reading[i], dt_s)) return latch(w, TN_FAULT_ENCODER, i);
+        if (encoder_implausible(w, i, reading[i], bound)) return latch(w, TN_FAULT_ENCODER, i);
     }
     memcpy(w->last_reading, reading, sizeof w->last_reading);
     w->have_last = true;
