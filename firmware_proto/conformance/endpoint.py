@@ -181,6 +181,12 @@ class Endpoint:
             cached = self._config[(tile, key)] = reply.value
         return cached
 
+    async def set_config(self, tile: int, key: ConfigKey, value: float) -> float:
+        """SetConfig ``key`` = ``value`` on ``tile``; the value it took (the cache follows)."""
+        reply = await self.session.call(m.SetConfig(key, value), dst=tile, expect=m.ConfigValue)
+        self._config[(tile, key)] = reply.value
+        return reply.value
+
     async def command(self, tile: int, body: m.Body) -> m.Ack:
         """Send a command with ACK_REQUESTED and return the Ack (Nacked raised)."""
         if body.TYPE in _MOTION_TYPES:

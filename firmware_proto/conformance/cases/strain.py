@@ -31,12 +31,6 @@ def _edge_neighbour(ep: Endpoint) -> Port | None:
     return None
 
 
-async def _set_margin(ep: Endpoint, tile: int, margin: float) -> None:
-    await ep.session.call(
-        m.SetConfig(ConfigKey.STRAIN_MARGIN, margin), dst=tile, expect=m.ConfigValue
-    )
-
-
 @case(
     "motion.strain_limit",
     clause=clause("motion.strain"),
@@ -55,7 +49,7 @@ async def strain_limit(ep: Endpoint) -> None:
     await ep.settle(tile)
     before = await ep.state(tile)
     ep.touched(tile)
-    await _set_margin(ep, tile, 0.0)
+    await ep.set_config(tile, ConfigKey.STRAIN_MARGIN, 0.0)
     try:
         nack = await expect_nack(
             ep,
@@ -81,7 +75,7 @@ async def strain_limit(ep: Endpoint) -> None:
             got=after.joint_target,
         )
     finally:
-        await _set_margin(ep, tile, margin)
+        await ep.set_config(tile, ConfigKey.STRAIN_MARGIN, margin)
     taken = await ep.set_pose(tile, pose)  # within 1.45·L: accepted
     require(
         abs(taken.phi - _AWAY_PHI) < 1e-3,
