@@ -228,3 +228,11 @@ def test_registration_refuses_incomplete_declarations() -> None:
     with pytest.raises(RuntimeError, match="type id 0x10 used twice"):
         register(m.SetPose.TYPE)(Plain)
     assert free not in CATALOGUE
+
+
+def test_every_request_but_assign_counts_as_executed() -> None:
+    # §7.2.1: StateReport.executed counts requests carried out; Assign, the tiles'
+    # own set-up, is not counted (the agent and the C core both read `counted`).
+    counted = {cls for cls in c.requests() if cls.CONTRACT.counted}
+    assert counted == set(c.requests()) - {m.Assign}
+    assert not any(cls.CONTRACT.counted for cls in m.CATALOGUE.values() if cls not in counted)

@@ -74,9 +74,9 @@ static bool execute(tn_tile *t, tn_handler handler, const tn_type_info *info, ui
         nack_body(out, msg->h.type, r.code, msg->h.hops, r.detail);
         return true;
     }
-    /* §7.2.1: requests carried out, queries included; Assign (link-local) and a repeated
-     * query (answered afresh, a duplicate) are not counted. */
-    if (info->role == TN_ROLE_REQUEST && msg->h.type != TN_TYPE_ASSIGN && !repeat) {
+    /* §7.2.1: requests carried out, queries included, as the contract's `counted` says
+     * (not Assign); a repeated query (answered afresh, a duplicate) is not counted. */
+    if (info->counted && !repeat) {
         t->counters.executed += 1u;
     }
     return success_answer(msg, info, &r, out);

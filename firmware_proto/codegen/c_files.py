@@ -237,7 +237,8 @@ def header_text() -> str:
         "/* ---- the message contract (Body.CONTRACT, firmware_proto.contract) ----",
         " * role: TN_ROLE_*; reply: the typed reply's type id, 0 = an Ack; query: answered",
         " * even without ACK_REQUESTED; motion: refused LATCHED while latched; dedup: executed",
-        " * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST. */",
+        " * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST;",
+        " * counted: carried out, it counts in StateReport.executed (not Assign, §7.2.1). */",
         "#define TN_ROLE_REQUEST 0u",
         "#define TN_ROLE_REPLY 1u",
         "#define TN_ROLE_LINK_LOCAL 2u",
@@ -253,6 +254,7 @@ def header_text() -> str:
         "    bool motion;",
         "    bool dedup;",
         "    bool broadcast;",
+        "    bool counted;",
         "    const char *name;",
         "} tn_type_info;",
         "const tn_type_info *tn_type_info_of(uint8_t type);",
@@ -320,7 +322,8 @@ def _type_info_row(cls: type[Body]) -> str:
     return (
         f"    {{TN_TYPE_{name}, TN_SCHEMA_{name}, {len(cls.FIELDS)}u, "
         f"{_ROLES.get(c.role, 'TN_ROLE_LINK_LOCAL')}, {reply}, {flag(c.query)}, "
-        f'{flag(c.motion)}, {flag(c.dedup)}, {flag(c.broadcast)}, "{cls.__name__}"}},'
+        f"{flag(c.motion)}, {flag(c.dedup)}, {flag(c.broadcast)}, {flag(c.counted)}, "
+        f'"{cls.__name__}"}},'
     )
 
 

@@ -73,6 +73,8 @@ class Contract:
     * ``dedup``: executed at most once per (src, seq) (docs/protocol.md §11).
     * ``broadcast``: meaningful when sent to BROADCAST (never answered then), so
       ``HostSession.broadcast`` accepts it.
+    * ``counted``: carried out, it counts in ``StateReport.executed`` (§7.2.1); not
+      for tile-to-tile set-up (Assign).
 
     What a request is answered with follows from these and the frame's flags:
     :func:`firmware_proto.contract.success_reply_kind`.
@@ -84,10 +86,18 @@ class Contract:
     motion: bool = False
     dedup: bool = True
     broadcast: bool = False
+    counted: bool = False
 
     def __post_init__(self) -> None:
         if self.role is not Role.REQUEST:
-            if self.reply or self.query or self.motion or self.dedup or self.broadcast:
+            if (
+                self.reply
+                or self.query
+                or self.motion
+                or self.dedup
+                or self.broadcast
+                or self.counted
+            ):
                 raise ValueError(f"a {self.role.value} message has no request contract: {self}")
         elif self.query and self.reply is None:
             raise ValueError("a query needs a typed reply")
@@ -101,9 +111,12 @@ def request(
     query: bool = False,
     motion: bool = False,
     broadcast: bool = False,
+    counted: bool = True,
 ) -> Contract:
     """The contract of a request type (every request is de-duplicated)."""
-    return Contract(Role.REQUEST, reply, query=query, motion=motion, broadcast=broadcast)
+    return Contract(
+        Role.REQUEST, reply, query=query, motion=motion, broadcast=broadcast, counted=counted
+    )
 
 
 #: The contract of every reply and report type.

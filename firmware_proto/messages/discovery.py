@@ -66,7 +66,7 @@ class Assign(Body):
     than the receiver holds starts a new identity (docs/protocol.md §7.4).
     """
 
-    CONTRACT = request()
+    CONTRACT = request(counted=False)  # tile-to-tile set-up: not in executed (§7.2.1)
 
     direction: Annotated[
         Port,

@@ -52,7 +52,7 @@ import structlog
 
 from firmware_proto import messages as m
 from firmware_proto.addresses import BROADCAST, HOST, LOCAL, Port
-from firmware_proto.contract import Role, refusal_answered, success_reply_kind
+from firmware_proto.contract import refusal_answered, success_reply_kind
 from firmware_proto.enums import NackCode
 from firmware_proto.errors import HeaderError, ProtocolError
 from firmware_proto.header import Flags
@@ -157,8 +157,8 @@ def _execute(
         st.counters.handler_errors += 1
         _log.error("handler_failed", tile=st.name, type=msg.type, error=repr(exc))
         return m.Nack(msg.type, NackCode.INTERNAL, msg.hops, 0) if refusal_answered(msg) else None
-    if contract.role is Role.REQUEST and msg.type != m.Assign.TYPE:
-        st.counters.executed += 1  # Assign is tile-to-tile set-up, not counted (§7.2.1)
+    if contract.counted:
+        st.counters.executed += 1
     kind = success_reply_kind(msg)
     if kind is None:
         return None

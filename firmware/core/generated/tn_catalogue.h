@@ -405,7 +405,8 @@ extern const tn_config_spec tn_config_specs[TN_CFG_COUNT + 1u];
 /* ---- the message contract (Body.CONTRACT, firmware_proto.contract) ----
  * role: TN_ROLE_*; reply: the typed reply's type id, 0 = an Ack; query: answered
  * even without ACK_REQUESTED; motion: refused LATCHED while latched; dedup: executed
- * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST. */
+ * at most once per (src, seq); broadcast: meaningful when sent to BROADCAST;
+ * counted: carried out, it counts in StateReport.executed (not Assign, §7.2.1). */
 #define TN_ROLE_REQUEST 0u
 #define TN_ROLE_REPLY 1u
 #define TN_ROLE_LINK_LOCAL 2u
@@ -421,6 +422,7 @@ typedef struct {
     bool motion;
     bool dedup;
     bool broadcast;
+    bool counted;
     const char *name;
 } tn_type_info;
 const tn_type_info *tn_type_info_of(uint8_t type);
