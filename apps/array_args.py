@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import logging
 import re
 import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
@@ -28,7 +27,6 @@ from contextlib import asynccontextmanager
 
 from apps.cli import UsageError
 from apps.exit_codes import EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_USAGE
-from apps.logs import configure_logging
 from apps.runner import run_async
 from apps.values import number
 from firmware_proto.addresses import is_tile_address, tile_coord
@@ -297,11 +295,11 @@ def run_client(
 ) -> int:
     """Open ``args.port``, run ``main(client)`` within ``args.timeout`` s, map errors to exits.
 
-    Log lines (an in-process ``sim://`` array's included) go to stderr at WARNING and
-    above: stdout carries only the command's result (``--json`` stays parseable).
+    Log lines (an in-process ``sim://`` array's included) go where :func:`apps.cli.main`
+    pointed them, stderr at WARNING and above: stdout carries only the command's
+    result (``--json`` stays parseable).
     """
     check_root(args)
-    configure_logging(level=logging.WARNING)
     url, realtime = split_realtime(args.port)
 
     async def body() -> int:

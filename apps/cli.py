@@ -7,13 +7,18 @@ an exit code and one line on stderr (:mod:`apps.exit_codes`): usage errors
 (argparse's and :class:`UsageError`, both as ``SystemExit(2)``) 2, Ctrl-C 130 and SIGTERM 143
 (:class:`apps.runner.Interrupted`), a closed stdout 141, and anything
 unexpected 70 with the exception's type and message — never a traceback
-(``TILENET_TRACEBACK=1`` shows it, for a bug report).
+(``TILENET_TRACEBACK=1`` shows it, for a bug report). It is also the one place
+that points the runtime's log lines (structlog) at stderr, WARNING and above,
+before any subcommand runs: stdout carries only the command's result. A
+subcommand with its own log options (``run --log-json``, ``sim run --log``)
+configures logging again.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import re
 import sys
@@ -21,6 +26,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from apps.exit_codes import EXIT_INTERNAL, EXIT_PIPE_CLOSED, EXIT_SIGINT, EXIT_USAGE
+from apps.logs import configure_logging
 
 # Subcommand modules, in the order they appear in --help.
 COMMANDS: tuple[str, ...] = (
@@ -126,6 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if extra:  # said by the subcommand that was given them, not by the top level
         getattr(args, "command_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
     name = getattr(args, "command_name", args.command)
+    configure_logging(level=logging.WARNING)
     try:
         return int(args.func(args))
     except BaseException as exc:  # every way out becomes one line and a code

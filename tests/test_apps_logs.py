@@ -44,3 +44,17 @@ def test_level_filters(monkeypatch: pytest.MonkeyPatch) -> None:
     log.error("shown")
     assert "hidden" not in err.getvalue()
     assert "shown" in err.getvalue()
+
+
+def test_a_command_without_log_options_keeps_log_lines_off_stdout() -> None:
+    """``tilenet conformance`` configures no logging of its own: the simulated tile's
+    ``motor_fault`` warnings go to stderr (``apps.cli.main``), never between the
+    PASS lines on stdout, and nothing below WARNING is shown."""
+    from tests.cli_served import tilenet
+
+    done = tilenet("conformance", "--port", "sim://1x1", "-k", "faults.stall")
+    assert done.returncode == 0, done.stderr
+    assert [ln for ln in done.stdout.splitlines() if "motor_fault" in ln] == []
+    assert done.stdout.splitlines()[-1].startswith("1 passed"), done.stdout
+    assert "motor_fault" in done.stderr
+    assert "[info" not in done.stderr
