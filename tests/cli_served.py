@@ -3,11 +3,14 @@
 :class:`ServedArray` starts the console script (``python -m apps.cli``), reads the
 pty path (and, with an object, the NatNet URL) from its stdout, and stops it with
 SIGINT on exit (its own summary line is kept in :attr:`ServedArray.stderr`).
-:func:`tilenet` runs another ``tilenet`` subprocess against it.
+:func:`tilenet` runs another ``tilenet`` subprocess against it. :class:`LoopThread`
+runs an asyncio server (a simulated Motive) on its own thread for an in-process
+``main([...])`` to talk to.
 """
 
 from __future__ import annotations
 
+import asyncio
 import queue
 import signal
 import socket
@@ -16,6 +19,7 @@ import sys
 import threading
 from pathlib import Path
 from types import TracebackType
+from typing import Self
 
 REPO = Path(__file__).resolve().parents[1]
 TILENET = [sys.executable, "-m", "apps.cli"]
@@ -121,3 +125,40 @@ class ServedArray:
         self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.stop()
+
+
+class LoopThread:
+    """An asyncio server on its own event loop and thread for a ``with`` block.
+
+    A subclass's :meth:`serve` sets the server up, calls :meth:`started` once it
+    can be reached, and runs until ``stop`` is set (on leaving the block).
+    """
+
+    def __init__(self) -> None:
+        self._ready = threading.Event()
+        self._stop: asyncio.Event | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread = threading.Thread(target=lambda: asyncio.run(self._main()), daemon=True)
+
+    async def _main(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        await self.serve(self._stop)
+
+    async def serve(self, stop: asyncio.Event) -> None:
+        raise NotImplementedError
+
+    def started(self) -> None:
+        """Called by :meth:`serve`: the server is up (``__enter__`` returns)."""
+        self._ready.set()
+
+    def __enter__(self) -> Self:
+        self._thread.start()
+        assert self._ready.wait(10), f"{type(self).__name__} did not start within 10 s"
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        assert self._loop is not None
+        assert self._stop is not None
+        self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10)

@@ -8,14 +8,13 @@ from __future__ import annotations
 import asyncio
 import math
 import socket
-import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from apps.cli import main
-from tests.cli_served import ServedArray, free_udp_port_pair, popen
+from tests.cli_served import LoopThread, ServedArray, free_udp_port_pair, popen
 from tilenet.geometry import ArrayGeometry
 from tilenet.tracking import NatNetClient, load_transform
 from tilenet.tracking.calibration import RigidTransform
@@ -62,41 +61,25 @@ def test_a_busy_motive_port_is_one_line(capsys: pytest.CaptureFixture[str]) -> N
     assert err.startswith(f"tilenet sim serve: error: port {port}/{port + 1}: ")
 
 
-class _Marker:
+class _Marker(LoopThread):
     """A simulated Motive on its own thread streaming rigid body 9 where :attr:`at` says
     (array frame, mm), as seen through ``array_from_mocap`` (its inverse is streamed)."""
 
     def __init__(self, array_from_mocap: RigidTransform) -> None:
+        super().__init__()
         self.frame = MotiveFrame(array_from_mocap=array_from_mocap)
         self.at = (0.0, 0.0, 90.0)
         self.url = ""
-        self._ready = threading.Event()
-        self._stop: asyncio.Event | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._serve()), daemon=True)
 
-    async def _serve(self) -> None:
+    async def serve(self, stop: asyncio.Event) -> None:
         from sim.motive import BodyPose, SimulatedMotive
 
-        self._loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
         async with SimulatedMotive(
             lambda: [BodyPose(9, self.at)], mode="unicast", motive_frame=self.frame
         ) as motive:
             self.url = motive.url
-            self._ready.set()
-            await self._stop.wait()
-
-    def __enter__(self) -> _Marker:
-        self._thread.start()
-        assert self._ready.wait(10)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        assert self._loop is not None
-        assert self._stop is not None
-        self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(10)
+            self.started()
+            await stop.wait()
 
 
 def test_calibrate_with_a_marker_on_the_tiles(tmp_path: Path) -> None:

@@ -45,7 +45,13 @@ def test_an_interrupted_pose_wait_leaves_the_tile_in_safe_hold(
     assert abs(phi - 0.3) > 0.01 or abs(r_mm - 60.0) > 1.0, state.stdout
 
 
-def test_ctrl_c_on_run_says_what_it_did(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("signum", "code", "name"),
+    [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")],
+)
+def test_ctrl_c_and_sigterm_on_run_say_what_they_did(
+    tmp_path: Path, signum: int, code: int, name: str
+) -> None:
     rec = tmp_path / "still.jsonl"
     with TrackRecorder(rec) as w:
         for k in range(3000):  # 60 s of an object that never moves
@@ -64,18 +70,18 @@ def test_ctrl_c_on_run_says_what_it_did(tmp_path: Path) -> None:
         for line in run.stderr:  # under way: the first phase change
             if '"event": "phase"' in line:
                 break
-        run.send_signal(signal.SIGINT)
+        run.send_signal(signum)
         _, err = run.communicate(timeout=30)
     finally:
         if run.poll() is None:
             run.kill()
             run.wait()
-    assert run.returncode == 130
+    assert run.returncode == code
     events = [json.loads(ln) for ln in err.splitlines() if ln.startswith("{")]
     hold = [e for e in events if e["event"] == "safe_hold"]
     assert hold == [{**hold[0], "tiles": 4, "of": 4}]
     said = [ln for ln in err.splitlines() if ln.startswith("tilenet run")]
-    assert said == ["tilenet run: stopped (SIGINT); 4 of 4 tiles left in safe hold"]
+    assert said == [f"tilenet run: stopped ({name}); 4 of 4 tiles left in safe hold"]
 
 
 def test_ctrl_c_on_conformance_holds_every_tile() -> None:

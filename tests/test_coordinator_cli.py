@@ -6,10 +6,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import select
-import signal
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,41 +15,16 @@ from apps.cli import main
 from firmware_proto.enums import TileMode
 from firmware_proto.link import open_link
 from firmware_proto.session import HostSession
+from tests.cli_served import LoopThread, ServedArray
 from tilenet.host import DEFAULT_RETRY, ArrayClient
 from tilenet.tracking import TrackRecorder, TrackSample
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _cli(*argv: str) -> subprocess.Popen[str]:
-    """``tilenet ARGV...`` in a subprocess, stdout and stderr piped as text."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "apps.cli", *argv],
-        cwd=REPO,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
 
 
 @pytest.fixture
 def served_array() -> Iterator[str]:
     """``tilenet sim serve --array 2x2`` in a subprocess; yields the pty path it prints."""
-    proc = _cli("sim", "serve", "--array", "2x2", "--duration", "120")
-    try:
-        assert proc.stdout is not None
-        ready, _, _ = select.select([proc.stdout], [], [], 30.0)
-        assert ready, "tilenet sim serve printed no pty path within 30 s"
-        path = proc.stdout.readline().strip()
-        assert path.startswith("/dev/"), path
-        yield path
-    finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    with ServedArray("--array", "2x2", "--duration", "120", start_timeout_s=30.0) as served:
+        yield served.port
 
 
 async def _tile_states(port: str) -> dict[tuple[int, int], tuple[TileMode, tuple[float, ...]]]:
@@ -193,39 +164,6 @@ def test_missing_port_is_reported(capsys: pytest.CaptureFixture[str]) -> None:
     assert missing in err
 
 
-def test_sigterm_leaves_every_tile_in_safe_hold(tmp_path: Path) -> None:
-    rec = tmp_path / "still.jsonl"
-    with TrackRecorder(rec) as w:
-        for k in range(3000):  # 60 s of an object that never moves
-            w.write(TrackSample(k * 0.02, -130.5, 130.5, 25.0))
-    proc = _cli(
-        "run",
-        "--port",
-        "sim://2x2",
-        "--tracker",
-        f"replay:{rec}",
-        "--target=140,130.5",
-        "--log-json",
-    )
-    try:
-        assert proc.stderr is not None
-        # Wait until the run is under way (the first phase change), then stop it.
-        for line in proc.stderr:
-            if '"event": "phase"' in line:
-                break
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 143
-    events = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
-    hold = [e for e in events if e["event"] == "safe_hold"]
-    assert hold == [{**hold[0], "tiles": 4, "of": 4}]
-    assert "tiles left in safe hold" in err
-
-
 def test_mcap_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("mcap")
     from tilenet.coordinator import read_mcap_run
@@ -246,45 +184,27 @@ def test_mcap_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert times == sorted(times)
 
 
-class _MotiveThread:
+class _MotiveThread(LoopThread):
     """A FakeMotiveServer streaming one body at 100 Hz on its own loop and thread."""
 
     def __init__(self, body_id: int, position_mm: tuple[float, float, float]) -> None:
-        import threading
-
+        super().__init__()
         self.body_id = body_id
         self.position_mm = position_mm
         self.port = 0
-        self._ready = threading.Event()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._serve()), daemon=True)
 
-    async def _serve(self) -> None:
+    async def serve(self, stop: asyncio.Event) -> None:
         from sim.tracking import FakeMotiveServer, motive_body_from_array
 
-        self._loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
         async with FakeMotiveServer() as server:
             self.port = server.command_port
-            self._ready.set()
+            self.started()
             k = 0
-            while not self._stop.is_set():
+            while not stop.is_set():
                 body = motive_body_from_array(self.body_id, self.position_mm)
                 server.send_bodies([body], timestamp=k * 0.01)
                 k += 1
                 await asyncio.sleep(0.01)
-
-    def __enter__(self) -> _MotiveThread:
-        self._thread.start()
-        assert self._ready.wait(10), "fake Motive server did not start"
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        assert self._loop is not None
-        assert self._stop is not None
-        self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(10)
 
 
 def test_dry_run_takes_the_start_from_natnet(capsys: pytest.CaptureFixture[str]) -> None:
