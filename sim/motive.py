@@ -57,6 +57,14 @@ import numpy as np
 from tilenet.tracking.errors import NatNetParseError
 from tilenet.tracking.mocap_frame import MotiveFrame
 from tilenet.tracking.natnet_packets import (
+    encode_echo_response,
+    encode_frame_of_data,
+    encode_packet,
+    encode_response,
+    encode_server_info,
+    parse_header,
+)
+from tilenet.tracking.natnet_types import (
     FRAME_PARAM_BITSTREAM_CHANGED,
     NAT_CONNECT,
     NAT_DISCOVERY,
@@ -69,14 +77,8 @@ from tilenet.tracking.natnet_packets import (
     NatNetVersion,
     RigidBody,
     ServerInfo,
-    encode_echo_response,
-    encode_frame_of_data,
-    encode_packet,
-    encode_response,
-    encode_server_info,
-    parse_header,
+    check_version,
 )
-from tilenet.tracking.natnet_types import check_version
 
 __all__ = [
     "BodyPose",

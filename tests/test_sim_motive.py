@@ -19,6 +19,13 @@ from sim.motive import BodyPose, SimulatedMotive, body_pose_from_yaw, motive_bod
 from tilenet.tracking import MotiveFrame, NatNetClient, NatNetConfig, RigidTransform
 from tilenet.tracking.mocap_frame import matrix_from_quaternion, yaw_of_rotation
 from tilenet.tracking.natnet_packets import (
+    encode_connect,
+    encode_keepalive,
+    encode_packet,
+    encode_request,
+    parse_packet,
+)
+from tilenet.tracking.natnet_types import (
     FRAME_PARAM_BITSTREAM_CHANGED,
     NAT_ECHORESPONSE,
     NAT_UNRECOGNIZED_REQUEST,
@@ -26,11 +33,6 @@ from tilenet.tracking.natnet_packets import (
     FrameOfData,
     RigidBody,
     ServerInfo,
-    encode_connect,
-    encode_keepalive,
-    encode_packet,
-    encode_request,
-    parse_packet,
 )
 
 CLIENT = (LOCAL, 50000)

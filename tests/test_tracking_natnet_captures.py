@@ -32,6 +32,9 @@ from natnet_loopback import LOCAL, RecordingClient, free_udp_port, wait_until
 from tilenet.tracking import MotiveFrame, NatNetConfig
 from tilenet.tracking.errors import NatNetParseError
 from tilenet.tracking.natnet_packets import (
+    parse_packet,
+)
+from tilenet.tracking.natnet_types import (
     NAT_FRAMEOFDATA,
     NAT_SERVERINFO,
     AnalogDevice,
@@ -41,7 +44,6 @@ from tilenet.tracking.natnet_packets import (
     RigidBody,
     ServerInfo,
     Skeleton,
-    parse_packet,
 )
 
 V30 = (3, 0)

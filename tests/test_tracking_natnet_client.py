@@ -25,11 +25,13 @@ from tilenet.tracking import (
 )
 from tilenet.tracking.natnet import zup_from_yup
 from tilenet.tracking.natnet_packets import (
+    encode_frame_of_data,
+    encode_packet,
+)
+from tilenet.tracking.natnet_types import (
     NAT_FRAMEOFDATA,
     FrameOfData,
     RigidBody,
-    encode_frame_of_data,
-    encode_packet,
 )
 
 

@@ -15,8 +15,22 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tilenet.tracking.errors import NatNetParseError
+from tilenet.tracking.natnet_frame import (
+    project_frame,
+)
 from tilenet.tracking.natnet_packets import (
     CONNECT_PAYLOAD_BYTES,
+    encode_connect,
+    encode_echo_response,
+    encode_frame_of_data,
+    encode_keepalive,
+    encode_packet,
+    encode_request,
+    encode_response,
+    encode_server_info,
+    parse_packet,
+)
+from tilenet.tracking.natnet_types import (
     NAT_CONNECT,
     NAT_ECHORESPONSE,
     NAT_FRAMEOFDATA,
@@ -33,17 +47,7 @@ from tilenet.tracking.natnet_packets import (
     RigidBody,
     ServerInfo,
     Skeleton,
-    encode_connect,
-    encode_echo_response,
-    encode_frame_of_data,
-    encode_keepalive,
-    encode_packet,
-    encode_request,
-    encode_response,
-    encode_server_info,
     frame_layout,
-    parse_packet,
-    project_frame,
 )
 
 #: Every layout change: 2.1 skeletons, 2.3 labeled markers, 2.6 params and an f32

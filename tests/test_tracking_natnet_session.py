@@ -10,6 +10,13 @@ from hypothesis import strategies as st
 
 from tilenet.tracking.errors import NatNetParseError
 from tilenet.tracking.natnet_packets import (
+    encode_frame_of_data,
+    encode_packet,
+    encode_response,
+    encode_server_info,
+)
+from tilenet.tracking.natnet_session import BITSTREAM_ATTEMPTS, NatNetSession, SkippedFrame
+from tilenet.tracking.natnet_types import (
     FRAME_PARAM_BITSTREAM_CHANGED,
     NAT_CONNECT,
     NAT_KEEPALIVE,
@@ -19,12 +26,7 @@ from tilenet.tracking.natnet_packets import (
     FrameOfData,
     RigidBody,
     ServerInfo,
-    encode_frame_of_data,
-    encode_packet,
-    encode_response,
-    encode_server_info,
 )
-from tilenet.tracking.natnet_session import BITSTREAM_ATTEMPTS, NatNetSession, SkippedFrame
 
 MOTIVE = "192.168.0.106"
 

@@ -56,14 +56,14 @@ from tilenet.tracking.natnet_config import (
     NatNetConfig,
     parse_natnet_url,
 )
-from tilenet.tracking.natnet_packets import (
+from tilenet.tracking.natnet_session import NatNetSession, SkippedFrame
+from tilenet.tracking.natnet_types import (
     CommandResponse,
     FrameOfData,
     NatNetVersion,
     RigidBody,
     ServerInfo,
 )
-from tilenet.tracking.natnet_session import NatNetSession, SkippedFrame
 
 __all__ = [
     "DEFAULT_COMMAND_PORT",

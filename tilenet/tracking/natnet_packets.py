@@ -23,6 +23,9 @@ Rule of the parser (as for h11): any bytes either parse or raise
 Bytes after the header's declared payload length are ignored (UDP gives whole
 datagrams; Motive sends exactly header + payload, so extra bytes there are not
 part of the message); inside the payload every field must be present.
+
+The message values and ids are :mod:`~tilenet.tracking.natnet_types`'s, the frame
+layouts :mod:`~tilenet.tracking.natnet_frame`'s: import them from there.
 """
 
 from __future__ import annotations
@@ -33,70 +36,28 @@ from tilenet.tracking.errors import NatNetParseError
 from tilenet.tracking.natnet_frame import (
     encode_frame_payload,
     parse_frame,
-    project_frame,
-    trailing_frame_params,
 )
 from tilenet.tracking.natnet_reader import PacketReader
 from tilenet.tracking.natnet_types import (
-    FRAME_PARAM_BITSTREAM_CHANGED,
     NAT_CONNECT,
-    NAT_DISCOVERY,
-    NAT_ECHOREQUEST,
     NAT_ECHORESPONSE,
     NAT_FRAMEOFDATA,
     NAT_KEEPALIVE,
-    NAT_MESSAGESTRING,
     NAT_REQUEST,
-    NAT_REQUEST_MODELDEF,
     NAT_RESPONSE,
     NAT_SERVERINFO,
-    NAT_UNRECOGNIZED_REQUEST,
-    AnalogDevice,
-    Asset,
     CommandResponse,
-    FrameLayout,
     FrameOfData,
-    LabeledMarker,
-    MarkerSet,
     NatNetMessage,
     NatNetVersion,
     OtherMessage,
-    RigidBody,
     ServerInfo,
-    Skeleton,
     check_version,
-    frame_layout,
 )
 
 __all__ = [
     "CONNECT_PAYLOAD_BYTES",
     "DEFAULT_VERSION",
-    "FRAME_PARAM_BITSTREAM_CHANGED",
-    "NAT_CONNECT",
-    "NAT_DISCOVERY",
-    "NAT_ECHOREQUEST",
-    "NAT_ECHORESPONSE",
-    "NAT_FRAMEOFDATA",
-    "NAT_KEEPALIVE",
-    "NAT_MESSAGESTRING",
-    "NAT_REQUEST",
-    "NAT_REQUEST_MODELDEF",
-    "NAT_RESPONSE",
-    "NAT_SERVERINFO",
-    "NAT_UNRECOGNIZED_REQUEST",
-    "AnalogDevice",
-    "Asset",
-    "CommandResponse",
-    "FrameLayout",
-    "FrameOfData",
-    "LabeledMarker",
-    "MarkerSet",
-    "NatNetMessage",
-    "NatNetVersion",
-    "OtherMessage",
-    "RigidBody",
-    "ServerInfo",
-    "Skeleton",
     "encode_connect",
     "encode_echo_response",
     "encode_frame_of_data",
@@ -105,11 +66,8 @@ __all__ = [
     "encode_request",
     "encode_response",
     "encode_server_info",
-    "frame_layout",
     "parse_header",
     "parse_packet",
-    "project_frame",
-    "trailing_frame_params",
 ]
 
 #: What Motive 3.1 and later stream; the default of the encoder only. The

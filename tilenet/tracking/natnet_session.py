@@ -37,7 +37,18 @@ import math
 from dataclasses import dataclass
 
 from tilenet.tracking.errors import NatNetParseError
+from tilenet.tracking.natnet_frame import (
+    trailing_frame_params,
+)
 from tilenet.tracking.natnet_packets import (
+    encode_connect,
+    encode_keepalive,
+    encode_request,
+    parse_header,
+    parse_packet,
+)
+from tilenet.tracking.natnet_types import (
+    FRAME_PARAM_BITSTREAM_CHANGED,
     NAT_FRAMEOFDATA,
     NAT_UNRECOGNIZED_REQUEST,
     CommandResponse,
@@ -46,15 +57,9 @@ from tilenet.tracking.natnet_packets import (
     NatNetVersion,
     OtherMessage,
     ServerInfo,
-    encode_connect,
-    encode_keepalive,
-    encode_request,
+    check_version,
     frame_layout,
-    parse_header,
-    parse_packet,
-    trailing_frame_params,
 )
-from tilenet.tracking.natnet_types import FRAME_PARAM_BITSTREAM_CHANGED, check_version
 
 __all__ = ["BITSTREAM_ATTEMPTS", "NatNetSession", "SkippedFrame"]
 
