@@ -101,7 +101,40 @@ class _Frame:
     last_log: str
 
 
-class AnimationBackend:
+class _SceneState:
+    """What a drawn backend keeps of the logged scene: the newest value of every
+    entity (static ones apart), the scalar series, the last log line, and the run
+    time ``_t`` (s) of the last :meth:`set_time`."""
+
+    def __init__(self, path: Path, size: tuple[float, float], dpi: int, title: str) -> None:
+        self.path, self.size, self.dpi, self.title = path, size, dpi, title
+        self.frames: list[_Frame] = []
+        self.series: dict[str, list[tuple[float, tuple[float, ...]]]] = defaultdict(list)
+        self._latest: dict[str, EntityValue] = {}
+        self._static: dict[str, EntityValue] = {}
+        self._t = 0.0
+        self._last_log = ""
+        self.written: Path | None = None
+
+    def _snapshot(self, t: float) -> _Frame:
+        """The scene as it stands, stamped with run time ``t`` (s)."""
+        return _Frame(t, {**self._static, **self._latest}, self._last_log)
+
+    def log(self, path: str, value: EntityValue, *, static: bool = False) -> None:
+        if isinstance(value, Scalars):
+            self.series[path].append((self._t, value.values))
+        elif isinstance(value, Text):
+            self._last_log = value.text
+        elif static:
+            self._static[path] = value
+        else:
+            self._latest[path] = value
+
+    def flush(self) -> None:
+        pass
+
+
+class AnimationBackend(_SceneState):
     """Snapshots of the scene every ``speed / fps`` s of run time, drawn into ``path``.
 
     ``fps`` frames per second of the animation; ``speed`` run seconds per
@@ -120,46 +153,26 @@ class AnimationBackend:
     ) -> None:
         if not (math.isfinite(fps) and fps > 0 and math.isfinite(speed) and speed > 0):
             raise AnimationError(f"fps and speed must be > 0, got fps={fps}, speed={speed}")
-        self.path = check_animation_path(path)
-        self.fps, self.speed, self.size, self.dpi, self.title = fps, speed, size, dpi, title
-        self.frames: list[_Frame] = []
-        self.series: dict[str, list[tuple[float, tuple[float, ...]]]] = defaultdict(list)
-        self._latest: dict[str, EntityValue] = {}
-        self._static: dict[str, EntityValue] = {}
-        self._t = 0.0
+        super().__init__(check_animation_path(path), size, dpi, title)
+        self.fps, self.speed = fps, speed
         self._next = 0.0
-        self._last_log = ""
-        self.written: Path | None = None
 
     def set_time(self, t: float) -> None:
         period = self.speed / self.fps
         while self._next <= t:
-            self.frames.append(_Frame(self._next, {**self._static, **self._latest}, self._last_log))
+            self.frames.append(self._snapshot(self._next))
             self._next += period
         self._t = t
-
-    def log(self, path: str, value: EntityValue, *, static: bool = False) -> None:
-        if isinstance(value, Scalars):
-            self.series[path].append((self._t, value.values))
-        elif isinstance(value, Text):
-            self._last_log = value.text
-        elif static:
-            self._static[path] = value
-        else:
-            self._latest[path] = value
-
-    def flush(self) -> None:
-        pass
 
     def close(self) -> None:
         """Draw every frame and write the file (once; nothing if there are no frames)."""
         if self.written is not None or not self.frames:
             return
-        self.frames.append(_Frame(self._t, {**self._static, **self._latest}, self._last_log))
+        self.frames.append(self._snapshot(self._t))
         self.written = _write(self)
 
 
-class FrameBackend(AnimationBackend):
+class FrameBackend(_SceneState):
     """One still (a PNG at ``path``) of the scene at run time ``at_s`` (s from the
     run's first record; None: at the end), drawn like an animation's frame."""
 
@@ -177,27 +190,19 @@ class FrameBackend(AnimationBackend):
             raise AnimationError(f"--frame must end in .png, got {str(path)!r}")
         if at_s is not None and not (math.isfinite(at_s) and at_s >= 0):
             raise AnimationError(f"--frame-at must be >= 0 s, got {at_s}")
-        # The animation's state (latest values, series), without its frame clock.
-        self.path, self.size, self.dpi, self.title, self.at_s = p, size, dpi, title, at_s
-        self.fps = self.speed = 1.0
-        self.frames = []
-        self.series = defaultdict(list)
-        self._latest, self._static = {}, {}
-        self._t, self._next, self._last_log = 0.0, math.inf, ""
-        self.written = None
+        super().__init__(p, size, dpi, title)
+        self.at_s = at_s
 
     def set_time(self, t: float) -> None:
         if self.at_s is not None and t > self.at_s and not self.frames:
-            self.frames.append(_Frame(self._t, {**self._static, **self._latest}, self._last_log))
+            self.frames.append(self._snapshot(self._t))
         self._t = t
 
     def close(self) -> None:
         """Draw the still and write it (once)."""
         if self.written is not None:
             return
-        frame = self.frames[0] if self.frames else None
-        if frame is None:
-            frame = _Frame(self._t, {**self._static, **self._latest}, self._last_log)
+        frame = self.frames[0] if self.frames else self._snapshot(self._t)
         fig = _figure(self)
         render_frame(fig, frame.values, self.series, frame.t, title=self.title, log=frame.last_log)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -208,7 +213,7 @@ class FrameBackend(AnimationBackend):
         self.written = self.path
 
 
-def _figure(anim: AnimationBackend) -> Any:
+def _figure(anim: _SceneState) -> Any:
     try:
         import matplotlib
 
