@@ -119,9 +119,9 @@ def add_tile_option(
         p.add_argument(flag, type=coord, default=default, metavar="R,C", help=help)
 
 
-def add_port_options(p: argparse.ArgumentParser) -> None:
+def add_port_options(p: argparse.ArgumentParser, *, timeout_s: float = 30.0) -> None:
     """``--port`` (required), ``--array``, ``--root``, ``--root-yaw``, ``--reply-timeout``,
-    ``--timeout``."""
+    ``--timeout`` (default ``timeout_s``, s: the whole command's time)."""
     p.add_argument(
         "--port",
         required=True,
@@ -158,9 +158,9 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timeout",
         type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
-        default=30.0,
+        default=timeout_s,
         metavar="S",
-        help="give up after S seconds (default 30)",
+        help=f"give up after S seconds (default {timeout_s:g})",
     )
 
 

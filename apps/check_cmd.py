@@ -79,11 +79,7 @@ def register(subparsers: Any) -> None:
             uses=(EXIT_OK, EXIT_FAILED, EXIT_UNREACHABLE, EXIT_REFUSED, 130, 143),
         ),
     )
-    add_port_options(p)
-    for action in p._actions:  # the walk moves every tile: more time than one command
-        if action.dest == "timeout":
-            action.default = CHECK_TIMEOUT_S
-            action.help = f"give up after S seconds (default {CHECK_TIMEOUT_S:g})"
+    add_port_options(p, timeout_s=CHECK_TIMEOUT_S)  # it moves every tile: more than one command
     add_tile_option(p, "--tile", default=None, help="the tile checked first (default the USB tile)")
     p.add_argument(
         "--only-tile", action="store_true", help="check the links and that one tile only"
