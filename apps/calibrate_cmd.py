@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from apps.array_args import coord, grid_size
+from apps.array_args import add_tile_option, grid_size
 from apps.cli import UsageError, add_command
 from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_UNREACHABLE, epilog
 from apps.runner import run_async
@@ -98,12 +98,10 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--array", default="2x2", metavar="RxC|FILE", help="array size or geometry TOML (2x2)"
     )
-    p.add_argument(
+    add_tile_option(
+        p,
         "--tile",
-        type=coord,
-        action="append",
-        default=[],
-        metavar="R,C",
+        repeat=True,
         help="a tile the marker is put on (repeatable; default the corners)",
     )
     p.add_argument(

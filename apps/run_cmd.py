@@ -23,7 +23,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from apps.array_args import check_shape, coord, grid_size, refusal_line, retry_for
+from apps.array_args import (
+    add_tile_option,
+    check_shape,
+    grid_size,
+    refusal_line,
+    retry_for,
+)
 from apps.cli import UsageError, add_command
 from apps.exit_codes import (
     EXIT_FAILED,
@@ -112,9 +118,7 @@ def register(subparsers: Any) -> None:
         metavar="RxC|FILE",
         help="the size you expect (checked against what answers), or an array geometry TOML",
     )
-    p.add_argument(
-        "--root", type=coord, default=None, metavar="R,C", help="the tile on the USB cable (0,0)"
-    )
+    add_tile_option(p, "--root", default=None, help="the tile on the USB cable (0,0)")
     p.add_argument(
         "--root-yaw", type=int, default=0, choices=range(4), help="its quarter turns, 0..3"
     )
