@@ -84,3 +84,15 @@ def test_the_markdown_report_escapes_table_bars() -> None:
     text = report_markdown("p", [CheckItem("links", "array", False, "a | b")])
     assert "| FAIL | array | links | a \\| b |" in text
     assert "Result: **FAIL**" in text
+
+
+def test_check_waits_longer_than_one_command_by_default() -> None:
+    """``check`` moves every tile: its ``--timeout`` defaults to 600 s, the other port
+    commands' to 30 s (``add_port_options(timeout_s=...)``)."""
+    from apps.check_cmd import CHECK_TIMEOUT_S
+    from apps.cli import build_parser
+
+    parser = build_parser()
+    assert CHECK_TIMEOUT_S == 600.0
+    assert parser.parse_args(["check", "--port", "sim://1x1"]).timeout == CHECK_TIMEOUT_S
+    assert parser.parse_args(["discover", "--port", "sim://1x1"]).timeout == 30.0
