@@ -41,6 +41,7 @@ __all__ = [
     "add_array_option",
     "add_port_options",
     "add_tile_option",
+    "answered_shape",
     "check_shape",
     "coord",
     "grid_size",
@@ -174,6 +175,12 @@ def check_root(args: argparse.Namespace) -> None:
             )
 
 
+def answered_shape(topo: ArrayTopology) -> tuple[int, int]:
+    """(rows, cols) from (0, 0) to the farthest tiles that answered (``topo.tiles``, at
+    least one)."""
+    return max(r for r, _ in topo.tiles) + 1, max(c for _, c in topo.tiles) + 1
+
+
 def check_shape(
     topo: ArrayTopology,
     expected: tuple[int, int] | None,
@@ -192,8 +199,7 @@ def check_shape(
         return
     lo_r = min(r for r, _ in topo.tiles)
     lo_c = min(c for _, c in topo.tiles)
-    rows = max(r for r, _ in topo.tiles) + 1
-    cols = max(c for _, c in topo.tiles) + 1
+    rows, cols = answered_shape(topo)
     if root is not None and (lo_r, lo_c) != (0, 0):
         at = (root[0] - lo_r, root[1] - lo_c)
         raise UsageError(

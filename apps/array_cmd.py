@@ -16,7 +16,7 @@ import json
 from collections.abc import Callable
 from typing import Any
 
-from apps.array_args import add_port_options, add_tile_option, run_client
+from apps.array_args import add_port_options, add_tile_option, answered_shape, run_client
 from apps.cli import UsageError, add_command
 from apps.exit_codes import EXIT_FAILED, EXIT_OK, epilog
 from firmware_proto import messages as m
@@ -108,8 +108,7 @@ async def _chosen_tiles(client: ArrayClient, named: list[TileIndex]) -> list[Til
         return list(topo.coords)
     absent = [t for t in named if t not in topo.tiles]
     if absent:
-        rows = max(r for r, _ in topo.tiles) + 1
-        cols = max(c for _, c in topo.tiles) + 1
+        rows, cols = answered_shape(topo)
         raise UsageError(
             f"--tile {absent[0][0]},{absent[0][1]}: no such tile answers in this {rows}x{cols} "
             f"array ({len(topo.tiles)} tiles answer)"

@@ -25,6 +25,7 @@ from typing import Any
 
 from apps.array_args import (
     add_tile_option,
+    answered_shape,
     check_shape,
     grid_size,
     refusal_line,
@@ -312,8 +313,7 @@ async def _learn_shape(client: ArrayClient, args: argparse.Namespace, plan: _Pla
     await client.enumerate(settle_s=plan.config.runtime.enumerate_settle_s)
     topo = await client.discover()
     check_shape(topo, plan.expected, root=args.root, exact=True)
-    rows = max(r for r, _ in topo.tiles) + 1
-    cols = max(c for _, c in topo.tiles) + 1
+    rows, cols = answered_shape(topo)
     client.grid = (rows, cols)
     if plan.geometry_file is not None:
         return plan.geometry_file

@@ -16,7 +16,7 @@ import math
 from collections.abc import Awaitable, Callable
 from typing import Any
 
-from apps.array_args import add_port_options, add_tile_option, run_client
+from apps.array_args import add_port_options, add_tile_option, answered_shape, run_client
 from apps.cli import UsageError, add_command
 from apps.exit_codes import epilog
 from apps.runner import note_on_interrupt
@@ -212,8 +212,7 @@ async def _check_tile(client: ArrayClient, tile: TileIndex) -> None:
     topo = await client.survey()
     if tile in topo.tiles:
         return
-    rows = max(r for r, _ in topo.tiles) + 1
-    cols = max(c for _, c in topo.tiles) + 1
+    rows, cols = answered_shape(topo)
     if tile[0] >= rows or tile[1] >= cols:
         raise UsageError(
             f"--tile {tile[0]},{tile[1]}: there is no tile {tile} in this {rows}x{cols} "
