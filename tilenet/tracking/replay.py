@@ -21,6 +21,7 @@ next line at once, timed on the recorded timeline rebased to the start.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import math
 from collections.abc import Coroutine, Iterator
@@ -215,18 +216,7 @@ class ReplayTracker(ObjectTracker):
     def _rebased(
         self, sample: TrackSample, first: float, now_base: float, scale: float
     ) -> TrackSample:
-        t = now_base + (sample.time - first) * scale
-        return TrackSample(
-            time=t,
-            x=sample.x,
-            y=sample.y,
-            z=sample.z,
-            valid=sample.valid,
-            yaw=sample.yaw,
-            source_time=sample.source_time,
-            object_id=sample.object_id,
-            error_mm=sample.error_mm,
-        )
+        return dataclasses.replace(sample, time=now_base + (sample.time - first) * scale)
 
     def _background(self) -> list[Coroutine[Any, Any, None]]:
         return [self._pace()] if self.speed is not None and self._samples else []
