@@ -44,6 +44,7 @@ __all__ = [
     "answered_shape",
     "check_shape",
     "coord",
+    "fail",
     "grid_size",
     "open_client",
     "refusal_line",

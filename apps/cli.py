@@ -144,7 +144,7 @@ def _report(name: str, exc: BaseException) -> int:
 
     if isinstance(exc, SystemExit):
         raise exc
-    found = _first(exc, (UsageError, Interrupted, BrokenPipeError, KeyboardInterrupt))
+    found = first_exception(exc, (UsageError, Interrupted, BrokenPipeError, KeyboardInterrupt))
     if isinstance(found, UsageError):  # as argparse's own usage errors: SystemExit(2)
         raise SystemExit(_line(name, f"error: {found}", EXIT_USAGE)) from None
     if isinstance(found, Interrupted):
@@ -156,7 +156,7 @@ def _report(name: str, exc: BaseException) -> int:
         return EXIT_PIPE_CLOSED
     if os.environ.get("TILENET_TRACEBACK") or not isinstance(exc, Exception):
         raise exc
-    leaf = _first(exc, (Exception,)) or exc
+    leaf = first_exception(exc, (Exception,)) or exc
     return _line(
         name,
         f"internal error: {type(leaf).__name__}: {leaf} "
@@ -165,11 +165,14 @@ def _report(name: str, exc: BaseException) -> int:
     )
 
 
-def _first(exc: BaseException, types: tuple[type[BaseException], ...]) -> BaseException | None:
-    """``exc``, or the first exception of ``types`` inside (nested) exception groups."""
+def first_exception(
+    exc: BaseException, types: tuple[type[BaseException], ...]
+) -> BaseException | None:
+    """``exc``, or the first exception of ``types`` inside (nested) exception groups
+    (a TaskGroup's); None when there is none."""
     if isinstance(exc, BaseExceptionGroup):
         for inner in exc.exceptions:
-            found = _first(inner, types)
+            found = first_exception(inner, types)
             if found is not None:
                 return found
         return None

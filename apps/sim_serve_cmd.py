@@ -32,8 +32,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from apps.array_args import add_array_option, add_tile_option, yaw_item
-from apps.cli import UsageError, add_command
+from apps.array_args import add_array_option, add_tile_option, fail, yaw_item
+from apps.cli import UsageError, add_command, first_exception
 from apps.exit_codes import EXIT_UNREACHABLE, epilog
 from apps.values import integer, number, point
 
@@ -247,23 +247,11 @@ def run_serve(args: argparse.Namespace) -> int:
     try:
         return asyncio.run(_serve(args, cfg, physics))
     except Exception as exc:
-        os_error = _os_error(exc)
+        os_error = first_exception(exc, (OSError,))  # inside the array's TaskGroup
         if os_error is None:
             raise
         what = f"port {args.motive_port}/{args.motive_port + 1}: " if args.object else ""
-        print(f"tilenet sim serve: error: {what}{os_error}", file=sys.stderr)
-        return EXIT_UNREACHABLE
-
-
-def _os_error(exc: BaseException) -> OSError | None:
-    """``exc`` or the first OSError inside (nested) exception groups (the array's TaskGroup)."""
-    if isinstance(exc, BaseExceptionGroup):
-        for inner in exc.exceptions:
-            found = _os_error(inner)
-            if found is not None:
-                return found
-        return None
-    return exc if isinstance(exc, OSError) else None
+        return fail("sim serve", f"{what}{os_error}", EXIT_UNREACHABLE)
 
 
 def tracker_url(command_port: int) -> str:
