@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from apps.array_args import add_tile_option, grid_size
+from apps.array_args import add_tile_option, fail, grid_size
 from apps.cli import UsageError, add_command
 from apps.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_UNREACHABLE, epilog
 from apps.runner import run_async
@@ -224,9 +224,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             measured = run_async(lambda: _measure(tracker, tiles, args))
         except (TrackingError, OSError) as exc:
-            return _fail(f"{args.tracker}: {exc}", EXIT_UNREACHABLE)
+            return fail("calibrate", f"{args.tracker}: {exc}", EXIT_UNREACHABLE)
         except TimeoutError:
-            return _fail(
+            return fail(
+                "calibrate",
                 f"no sample of rigid body {args.object_id} from {args.tracker} within "
                 f"{args.timeout:g} s: is Motive streaming to this host, and is the id right?",
                 EXIT_UNREACHABLE,
@@ -342,8 +343,3 @@ def _fit_and_write(
     result.save(args.out)
     print(f"wrote {args.out}: use tilenet run --calibration {args.out}")
     return EXIT_OK
-
-
-def _fail(text: str, code: int) -> int:
-    print(f"tilenet calibrate: error: {' '.join(text.split())}", file=sys.stderr)
-    return code

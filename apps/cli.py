@@ -23,10 +23,12 @@ import os
 import re
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 from apps.exit_codes import EXIT_INTERNAL, EXIT_PIPE_CLOSED, EXIT_SIGINT, EXIT_USAGE
 from apps.logs import configure_logging
+
+E = TypeVar("E", bound=BaseException)
 
 # Subcommand modules, in the order they appear in --help.
 COMMANDS: tuple[str, ...] = (
@@ -165,9 +167,7 @@ def _report(name: str, exc: BaseException) -> int:
     )
 
 
-def first_exception(
-    exc: BaseException, types: tuple[type[BaseException], ...]
-) -> BaseException | None:
+def first_exception(exc: BaseException, types: type[E] | tuple[type[E], ...]) -> E | None:
     """``exc``, or the first exception of ``types`` inside (nested) exception groups
     (a TaskGroup's); None when there is none."""
     if isinstance(exc, BaseExceptionGroup):

@@ -18,7 +18,6 @@ import asyncio
 import importlib.util
 import json
 import logging
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,11 +26,12 @@ from apps.array_args import (
     add_tile_option,
     answered_shape,
     check_shape,
+    fail,
     grid_size,
     refusal_line,
     retry_for,
 )
-from apps.cli import UsageError, add_command
+from apps.cli import UsageError, add_command, first_exception
 from apps.exit_codes import (
     EXIT_FAILED,
     EXIT_OK,
@@ -249,46 +249,31 @@ def run(args: argparse.Namespace) -> int:
 
 def _failure(args: argparse.Namespace, plan: _Plan, exc: Exception) -> int:
     """One line for the failures reaching the array or the tracker; anything else re-raised."""
-    leaves = _leaves(exc)
-    if any(isinstance(e, BrokenPipeError) for e in leaves):
+    if first_exception(exc, BrokenPipeError) is not None:
         raise exc  # stdout closed (piped into head): apps.cli.main exits quietly
-    nacked = next((e for e in leaves if isinstance(e, Nacked)), None)
+    nacked = first_exception(exc, Nacked)
     if nacked is not None:
-        return _error(refusal_line(nacked, args.port), EXIT_REFUSED)
-    known = next((e for e in leaves if isinstance(e, _UNREACHABLE)), None)
+        return fail("run", refusal_line(nacked, args.port), EXIT_REFUSED)
+    known = first_exception(exc, _UNREACHABLE)
     if known is None:
         raise exc
     if isinstance(known, BadLinkURL):
-        return _error(f"--port {args.port}: {known}", EXIT_USAGE)
+        return fail("run", f"--port {args.port}: {known}", EXIT_USAGE)
     if isinstance(known, LinkError):
-        return _error(f"cannot open {args.port}: {known}", EXIT_UNREACHABLE)
+        return fail("run", f"cannot open {args.port}: {known}", EXIT_UNREACHABLE)
     if isinstance(known, TimeoutError):
         wait = plan.config.runtime.first_sample_s
-        return _error(
+        return fail(
+            "run",
             f"no sample of rigid body {args.object_id} from {args.tracker} within {wait:g} s: "
             "is Motive streaming to this host, and is the rigid-body id right?",
             EXIT_UNREACHABLE,
         )
-    return _error(str(known) or type(known).__name__, EXIT_UNREACHABLE)
-
-
-def _error(text: str, code: int) -> int:
-    print(f"tilenet run: error: {' '.join(text.split())}", file=sys.stderr)
-    return code
+    return fail("run", str(known) or type(known).__name__, EXIT_UNREACHABLE)
 
 
 #: Failures reaching the array or the tracker (reported in one line, exit 3).
 _UNREACHABLE = (LinkError, SessionError, TrackingError, TimeoutError, OSError)
-
-
-def _leaves(exc: BaseException) -> list[BaseException]:
-    """The exceptions inside (nested) exception groups, or ``exc`` itself."""
-    if not isinstance(exc, BaseExceptionGroup):
-        return [exc]
-    out: list[BaseException] = []
-    for inner in exc.exceptions:
-        out.extend(_leaves(inner))
-    return out
 
 
 async def _main(args: argparse.Namespace, plan: _Plan, view: LiveView | None = None) -> int:
