@@ -152,28 +152,35 @@ def input_file(text: str) -> Path:
 
 def output_file(text: str) -> Path:
     """A file to write: its folder must exist and be writable, and it is not a folder."""
-    path = Path(text)
+    path = _not_a_folder(text)
     folder = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
     if not folder.is_dir():
         raise argparse.ArgumentTypeError(f"folder {str(folder)!r} does not exist (for {text!r})")
-    if not os.access(folder, os.W_OK):
-        raise argparse.ArgumentTypeError(f"cannot write in folder {str(folder)!r} (permission)")
-    return path
+    return _writable_in(folder, path)
 
 
 def creatable_output_file(text: str) -> Path:
     """A file to write whose missing folders the writer creates: the nearest folder
     that exists must be writable, and nothing on the way may be a file."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    path = _not_a_folder(text)
     folder = path.absolute().parent
     while not folder.exists():
         folder = folder.parent
     if not folder.is_dir():
         raise argparse.ArgumentTypeError(f"{str(folder)!r} is a file, not a folder (for {text!r})")
+    return _writable_in(folder, path)
+
+
+def _not_a_folder(text: str) -> Path:
+    """``text`` as a path to write a file at (an ArgumentTypeError if it is a folder)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    return path
+
+
+def _writable_in(folder: Path, path: Path) -> Path:
+    """``path``, once ``folder`` (where it goes) is writable (else an ArgumentTypeError)."""
     if not os.access(folder, os.W_OK):
         raise argparse.ArgumentTypeError(f"cannot write in folder {str(folder)!r} (permission)")
     return path
