@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import logging
 import re
 import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
@@ -28,7 +27,6 @@ from contextlib import asynccontextmanager
 
 from apps.cli import UsageError
 from apps.exit_codes import EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_USAGE
-from apps.logs import configure_logging
 from apps.runner import run_async
 from apps.values import number
 from firmware_proto.addresses import is_tile_address, tile_coord
@@ -43,8 +41,10 @@ __all__ = [
     "add_array_option",
     "add_port_options",
     "add_tile_option",
+    "answered_shape",
     "check_shape",
     "coord",
+    "fail",
     "grid_size",
     "open_client",
     "refusal_line",
@@ -121,9 +121,9 @@ def add_tile_option(
         p.add_argument(flag, type=coord, default=default, metavar="R,C", help=help)
 
 
-def add_port_options(p: argparse.ArgumentParser) -> None:
+def add_port_options(p: argparse.ArgumentParser, *, timeout_s: float = 30.0) -> None:
     """``--port`` (required), ``--array``, ``--root``, ``--root-yaw``, ``--reply-timeout``,
-    ``--timeout``."""
+    ``--timeout`` (default ``timeout_s``, s: the whole command's time)."""
     p.add_argument(
         "--port",
         required=True,
@@ -160,9 +160,9 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--timeout",
         type=number(0.0, 1e6, lo_open=True, unit="s", what="a time"),
-        default=30.0,
+        default=timeout_s,
         metavar="S",
-        help="give up after S seconds (default 30)",
+        help=f"give up after S seconds (default {timeout_s:g})",
     )
 
 
@@ -174,6 +174,12 @@ def check_root(args: argparse.Namespace) -> None:
             raise UsageError(
                 f"--root {args.root[0]},{args.root[1]} is outside the {rows}x{cols} --array"
             )
+
+
+def answered_shape(topo: ArrayTopology) -> tuple[int, int]:
+    """(rows, cols) from (0, 0) to the farthest tiles that answered (``topo.tiles``, at
+    least one)."""
+    return max(r for r, _ in topo.tiles) + 1, max(c for _, c in topo.tiles) + 1
 
 
 def check_shape(
@@ -194,8 +200,7 @@ def check_shape(
         return
     lo_r = min(r for r, _ in topo.tiles)
     lo_c = min(c for _, c in topo.tiles)
-    rows = max(r for r, _ in topo.tiles) + 1
-    cols = max(c for _, c in topo.tiles) + 1
+    rows, cols = answered_shape(topo)
     if root is not None and (lo_r, lo_c) != (0, 0):
         at = (root[0] - lo_r, root[1] - lo_c)
         raise UsageError(
@@ -297,11 +302,11 @@ def run_client(
 ) -> int:
     """Open ``args.port``, run ``main(client)`` within ``args.timeout`` s, map errors to exits.
 
-    Log lines (an in-process ``sim://`` array's included) go to stderr at WARNING and
-    above: stdout carries only the command's result (``--json`` stays parseable).
+    Log lines (an in-process ``sim://`` array's included) go where :func:`apps.cli.main`
+    pointed them, stderr at WARNING and above: stdout carries only the command's
+    result (``--json`` stays parseable).
     """
     check_root(args)
-    configure_logging(level=logging.WARNING)
     url, realtime = split_realtime(args.port)
 
     async def body() -> int:

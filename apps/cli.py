@@ -7,20 +7,28 @@ an exit code and one line on stderr (:mod:`apps.exit_codes`): usage errors
 (argparse's and :class:`UsageError`, both as ``SystemExit(2)``) 2, Ctrl-C 130 and SIGTERM 143
 (:class:`apps.runner.Interrupted`), a closed stdout 141, and anything
 unexpected 70 with the exception's type and message — never a traceback
-(``TILENET_TRACEBACK=1`` shows it, for a bug report).
+(``TILENET_TRACEBACK=1`` shows it, for a bug report). It is also the one place
+that points the runtime's log lines (structlog) at stderr, WARNING and above,
+before any subcommand runs: stdout carries only the command's result. A
+subcommand with its own log options (``run --log-json``, ``sim run --log``)
+configures logging again.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import re
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 from apps.exit_codes import EXIT_INTERNAL, EXIT_PIPE_CLOSED, EXIT_SIGINT, EXIT_USAGE
+from apps.logs import configure_logging
+
+E = TypeVar("E", bound=BaseException)
 
 # Subcommand modules, in the order they appear in --help.
 COMMANDS: tuple[str, ...] = (
@@ -126,6 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if extra:  # said by the subcommand that was given them, not by the top level
         getattr(args, "command_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
     name = getattr(args, "command_name", args.command)
+    configure_logging(level=logging.WARNING)
     try:
         return int(args.func(args))
     except BaseException as exc:  # every way out becomes one line and a code
@@ -137,7 +146,7 @@ def _report(name: str, exc: BaseException) -> int:
 
     if isinstance(exc, SystemExit):
         raise exc
-    found = _first(exc, (UsageError, Interrupted, BrokenPipeError, KeyboardInterrupt))
+    found = first_exception(exc, (UsageError, Interrupted, BrokenPipeError, KeyboardInterrupt))
     if isinstance(found, UsageError):  # as argparse's own usage errors: SystemExit(2)
         raise SystemExit(_line(name, f"error: {found}", EXIT_USAGE)) from None
     if isinstance(found, Interrupted):
@@ -149,7 +158,7 @@ def _report(name: str, exc: BaseException) -> int:
         return EXIT_PIPE_CLOSED
     if os.environ.get("TILENET_TRACEBACK") or not isinstance(exc, Exception):
         raise exc
-    leaf = _first(exc, (Exception,)) or exc
+    leaf = first_exception(exc, (Exception,)) or exc
     return _line(
         name,
         f"internal error: {type(leaf).__name__}: {leaf} "
@@ -158,11 +167,12 @@ def _report(name: str, exc: BaseException) -> int:
     )
 
 
-def _first(exc: BaseException, types: tuple[type[BaseException], ...]) -> BaseException | None:
-    """``exc``, or the first exception of ``types`` inside (nested) exception groups."""
+def first_exception(exc: BaseException, types: type[E] | tuple[type[E], ...]) -> E | None:
+    """``exc``, or the first exception of ``types`` inside (nested) exception groups
+    (a TaskGroup's); None when there is none."""
     if isinstance(exc, BaseExceptionGroup):
         for inner in exc.exceptions:
-            found = _first(inner, types)
+            found = first_exception(inner, types)
             if found is not None:
                 return found
         return None
