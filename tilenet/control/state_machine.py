@@ -471,7 +471,7 @@ class Controller:
         moving_for = now - self.phase_since
         if self.phase is Phase.MOVING and moving_for >= self.config.stuck_s:
             self._fire(Event.STUCK, now, f"{moving_for:.2f} s moving in {current}")
-        return self._transition_commands(current, nxt, vibrate=self.phase is Phase.VIBRATING)
+        return self.transition_commands(current, nxt, vibrate=self.phase is Phase.VIBRATING)
 
     def _reached(self, now: float, xy: tuple[float, float], goal: tuple[float, float]) -> bool:
         d = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
@@ -504,11 +504,6 @@ class Controller:
             cached = self._neutral.with_poses(self._neutral_poses, label=f"waiting in {region}")
             self._waiting[region] = cached
         return cached
-
-    def _transition_commands(
-        self, current: RegionId, nxt: RegionId, *, vibrate: bool
-    ) -> CommandSet:
-        return self.transition_commands(current, nxt, vibrate=vibrate)
 
     def transition_commands(self, current: RegionId, nxt: RegionId, *, vibrate: bool) -> CommandSet:
         """Every tile's command for moving the object from ``current`` into ``nxt``
