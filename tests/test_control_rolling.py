@@ -18,6 +18,7 @@ from tilenet.control import (
     controller_name_for,
     make_controller,
 )
+from tilenet.control.commands import CommandKind
 from tilenet.control.registry import ROLLING_CONTROLLER
 from tilenet.control.rolling import RollingController, RollingGains
 from tilenet.geometry import ArrayGeometry
@@ -124,6 +125,14 @@ def test_vibrating_moves_are_at_full_level() -> None:
     tilt, _, r = slope(ctl, vib.poses[0, 1])
     assert r == pytest.approx(g.drive_r_mm)
     assert tilt == pytest.approx(g.drive_brake_rad)
+    # ... and they do vibrate (rule 4's amplitude and frequency, about those poses).
+    cfg = ctl.config
+    assert (vib.kinds == CommandKind.VIBRATE).all()
+    assert (vib.vibrate_amplitude_mm, vib.vibrate_frequency_hz) == (
+        cfg.vibrate_amplitude_mm,
+        cfg.vibrate_frequency_hz,
+    )
+    assert vib.label == f"vibrate roll {CENTRE}→{E_STRIP}"
 
 
 def test_own_dwell_stuck_time_and_costs() -> None:

@@ -237,10 +237,7 @@ class RollingController(Controller):
         label = f"roll {current}→{nxt}"
         cached = CommandSet.move(poses, saturate=self.config.saturate, label=label)
         if vibrate:
-            cfg = self.config
-            cached = cached.vibrating(
-                cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz, label=f"vibrate {label}"
-            )
+            cached = self.vibrating(cached)
         self._rolling_moves[key] = cached
         return cached
 

@@ -522,12 +522,16 @@ class Controller:
             return moves
         vib = self._vibrations.get(key)
         if vib is None:
-            cfg = self.config
-            vib = moves.vibrating(
-                cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz, label=f"vibrate {current}→{nxt}"
-            )
-            self._vibrations[key] = vib
+            vib = self._vibrations[key] = self.vibrating(moves)
         return vib
+
+    def vibrating(self, moves: CommandSet) -> CommandSet:
+        """``moves`` vibrating about its poses (rule 4: r ± ``vibrate_amplitude_mm``
+        at ``vibrate_frequency_hz``), labelled ``vibrate <its label>``."""
+        cfg = self.config
+        return moves.vibrating(
+            cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz, label=f"vibrate {moves.label}"
+        )
 
     # -- state -----------------------------------------------------------------------------
 
