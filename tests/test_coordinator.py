@@ -187,6 +187,11 @@ async def test_missing_tile_is_planned_around() -> None:
     assert outcome.dead_tiles == ((1, 1),)
     assert outcome.reached
     assert all(ln["tile"] != [1, 1] for ln in lines if ln["kind"] == "pose_taken")
+    # The record says what was planned around: the dead tile and every region it acts on.
+    around = [ln for ln in lines if ln.get("event") == "planning_around"]
+    assert around
+    assert around[0]["dead"] == [[1, 1]]
+    assert str(RegionId.tile(1, 1)) in around[0]["blocked"]
 
 
 async def test_tile_dying_mid_run_is_detected() -> None:

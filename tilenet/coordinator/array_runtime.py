@@ -42,6 +42,7 @@ from tilenet.geometry import ArrayGeometry
 from tilenet.host import ArrayClient, ArrayTopology
 from tilenet.host import requests as rq
 from tilenet.host.requests import Outcome, TileRequest, Timeout
+from tilenet.regions import RegionId
 
 __all__ = ["ArrayRuntime", "TickResult"]
 
@@ -342,6 +343,17 @@ class ArrayRuntime(ABC, Generic[R, O]):
                 reports[t] = outcome
         self._note_deadline(outcomes.values(), "link poll", now)
         return self.liveness.judge_links(reports, now)
+
+    def _planning_around(self, blocked: Iterable[RegionId], now: float) -> None:
+        """Emit that the controllers now plan around the dead tiles and links,
+        with the regions that blocks (``blocked``)."""
+        self.events.emit(
+            EventKind.PLANNING_AROUND,
+            now,
+            dead=[list(t) for t in sorted(self.dead)],
+            dead_links=[[list(a), list(b)] for a, b in sorted(self.dead_links)],
+            blocked=sorted(str(r) for r in blocked),
+        )
 
     def _refused(self, t: TileIndex, command: str, nack: Nacked, now: float) -> None:
         self.events.emit(

@@ -255,13 +255,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         for obj in self._objects.values():
             if obj.retired is None:
                 blocked |= obj.controller.set_faults(self.dead, self.dead_links, now=now)
-        self.events.emit(
-            EventKind.PLANNING_AROUND,
-            now,
-            dead=[list(t) for t in sorted(self.dead)],
-            dead_links=[[list(a), list(b)] for a, b in sorted(self.dead_links)],
-            blocked=sorted(str(r) for r in blocked),
-        )
+        self._planning_around(blocked, now)
         self._want_plan("faults")
 
     def _step(self, obj: _Object, now: float) -> StepResult:

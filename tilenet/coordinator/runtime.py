@@ -190,14 +190,7 @@ class Coordinator(ArrayRuntime[StepResult, RunOutcome]):
         """One controller step at loop time ``now`` (no I/O); emits what it did."""
         ctl = self.controller
         if self.liveness.take_changed():
-            blocked = ctl.set_faults(self.dead, self.dead_links, now=now)
-            self.events.emit(
-                EventKind.PLANNING_AROUND,
-                now,
-                dead=[list(t) for t in sorted(self.dead)],
-                dead_links=[[list(a), list(b)] for a, b in sorted(self.dead_links)],
-                blocked=sorted(str(r) for r in blocked),
-            )
+            self._planning_around(ctl.set_faults(self.dead, self.dead_links, now=now), now)
         sample = self.tracker.latest()
         tracking = self.tracker.state(now)
         result = ctl.step(now, sample, tracking)
