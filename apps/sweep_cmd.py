@@ -111,7 +111,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.sweep import EngineError, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
+    from sim.sweep import EngineError, ResultStore, load_sweep, open_engine, run_sweep
     from tilenet.geometry import ConfigError
 
     try:
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if args.fresh:
         store.clear()
     try:
-        engine: Any = RayEngine(args.ray, args.workers) if args.ray else LocalPool(args.workers)
+        engine = open_engine(args.ray, args.workers)
     except EngineError as exc:
         print(f"tilenet sweep: error: {exc}", file=sys.stderr)
         return EXIT_ENGINE

@@ -74,7 +74,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.physics.backends import PHYSICS_BACKENDS, backend_available
-from sim.sweep import EngineError, Job, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
+from sim.sweep import EngineError, Job, ResultStore, load_sweep, open_engine, run_sweep
 from tilenet.control import controller_name_for
 from tilenet.geometry import ArrayGeometry
 from tilenet.regions import RegionId, RegionPartition
@@ -314,7 +314,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.resume:
         store.clear()
     try:
-        engine: Any = RayEngine(args.ray, args.workers) if args.ray else LocalPool(args.workers)
+        engine = open_engine(args.ray, args.workers)
     except EngineError as exc:
         ap.error(str(exc))
     t0 = time.perf_counter()

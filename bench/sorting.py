@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sim.sweep import EngineError, LocalPool, RayEngine, ResultStore, load_sweep, run_sweep
+from sim.sweep import EngineError, ResultStore, load_sweep, open_engine, run_sweep
 
 SWEEP_FILE = Path(__file__).with_suffix(".toml")
 
@@ -128,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.fresh:
         store.clear()
     try:
-        engine: Any = RayEngine(args.ray, args.workers) if args.ray else LocalPool(args.workers)
+        engine = open_engine(args.ray, args.workers)
     except EngineError as exc:
         ap.error(str(exc))
     try:

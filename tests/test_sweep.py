@@ -19,6 +19,7 @@ from sim.sweep import (
     RayEngine,
     ResultStore,
     load_sweep,
+    open_engine,
     run_sweep,
     summarise,
     summary_figure,
@@ -261,6 +262,12 @@ def test_without_ray_the_engine_says_how_to_get_it(monkeypatch: pytest.MonkeyPat
     monkeypatch.setattr(importlib, "import_module", no_ray)
     with pytest.raises(EngineError, match=r"pip install 'tilenet\[ray\]'"):
         RayEngine("auto")
+    # The commands' choice of engine: Ray when an address is named, else the local pool.
+    with pytest.raises(EngineError, match=r"pip install 'tilenet\[ray\]'"):
+        open_engine("auto", 2)
+    local = open_engine(None, 3)
+    assert isinstance(local, LocalPool)
+    assert local.workers == 3
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,7 @@ existing distributed engines, never a home-made one), ``sweep``
 ``tilenet sweep`` (:mod:`apps.sweep_cmd`).
 """
 
-from sim.sweep.engines import Engine, EngineError, LocalPool, RayEngine
+from sim.sweep.engines import Engine, EngineError, LocalPool, RayEngine, open_engine
 from sim.sweep.spec import Job, Sweep, SweepTask, load_sweep
 from sim.sweep.store import ResultStore
 from sim.sweep.summary import SummaryRow, summarise, summary_figure, summary_table
@@ -27,6 +27,7 @@ __all__ = [
     "SweepReport",
     "SweepTask",
     "load_sweep",
+    "open_engine",
     "run_sweep",
     "summarise",
     "summary_figure",

@@ -27,7 +27,15 @@ from typing import Any, Protocol
 
 from sim.sweep.spec import Job
 
-__all__ = ["Engine", "EngineError", "LocalPool", "Outcome", "RayEngine", "run_safely"]
+__all__ = [
+    "Engine",
+    "EngineError",
+    "LocalPool",
+    "Outcome",
+    "RayEngine",
+    "open_engine",
+    "run_safely",
+]
 
 #: ``("ok", summary)`` or ``("error", "Type: message")``, with the worker's name.
 Outcome = tuple[str, Any, str]
@@ -134,3 +142,10 @@ class RayEngine:
     def close(self) -> None:
         if self._owns:
             self._ray.shutdown()
+
+
+def open_engine(ray: str | None, workers: int | None = None) -> Engine:
+    """The engine a command names: a :class:`RayEngine` on the cluster at ``ray``
+    (``"auto"`` or an address), else a :class:`LocalPool`, of ``workers`` workers.
+    Raises :class:`EngineError` when Ray cannot be used."""
+    return RayEngine(ray, workers) if ray else LocalPool(workers)
