@@ -117,18 +117,14 @@ def _sim_figure(spec: Any, result: Any, path: Path) -> Path | None:
     import numpy as np
 
     from apps.sim_run_figure import FigureUnavailable, Track, plot_trajectories
+    from sim.multi_checks import trajectories
     from tilenet.regions import RegionPartition
 
-    xy: dict[int, list[list[float]]] = {o.id: [] for o in spec.task.objects}
-    for line in result.record.splitlines():
-        rec = json.loads(line)
-        if rec.get("kind") == "object_positions":
-            for k, p in rec["positions"].items():
-                xy.setdefault(int(k), []).append(p[:2])
+    txy = trajectories(json.loads(line) for line in result.record.splitlines())
     reached = {o.object_id: o.reached for o in result.outcome.objects}
     tracks = [
         Track(
-            np.asarray(xy[o.id], dtype=np.float64).reshape(-1, 2),
+            np.asarray(txy.get(o.id, []), dtype=np.float64).reshape(-1, 3)[:, 1:],
             o.start if o.start is not None else (float("nan"), float("nan")),
             [o.target],
             reached.get(o.id, False),
