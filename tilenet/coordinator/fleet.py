@@ -55,7 +55,7 @@ from tilenet.control.phases import Phase, StepResult
 from tilenet.cooperative import Agent, CooperativePlan, footprint, plan_cooperative
 from tilenet.coordinator.array_runtime import ArrayRuntime
 from tilenet.coordinator.events import EventKind, EventSink
-from tilenet.coordinator.fleet_outcome import FleetOutcome, FleetStep, ObjectOutcome, is_final
+from tilenet.coordinator.fleet_outcome import FleetOutcome, FleetStep, ObjectOutcome
 from tilenet.coordinator.recording import Recorder
 from tilenet.coordinator.reservations import Decision, Reservations
 from tilenet.coordinator.step_events import emit_step
@@ -244,7 +244,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         done = (
             not self.expect_more
             and bool(self._objects)
-            and all(o.result is not None and is_final(o.result.state.phase) for o in live)
+            and all(o.result is not None and o.result.done for o in live)
         )
         return FleetStep(commands, results, done)
 
@@ -271,7 +271,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         )
         obj.result = res
         self._settle(obj, res, now)
-        if is_final(res.state.phase):
+        if res.done:
             if obj.finished_at is None:
                 obj.finished_at = now
         else:
@@ -333,7 +333,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
             obj = self._objects.get(oid)
             if obj is None or obj.retired is not None or obj.result is None:
                 continue
-            if not is_final(obj.result.state.phase):
+            if not obj.result.done:
                 return oid
         return None
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tilenet.control.commands import CommandSet
-from tilenet.control.phases import Phase, StepResult
+from tilenet.control.phases import StepResult
 
 __all__ = ["FleetOutcome", "FleetStep", "ObjectOutcome"]
 
@@ -101,8 +101,3 @@ class FleetOutcome:
             "ticks": self.ticks,
             "commands_sent": self.commands_sent,
         }
-
-
-def is_final(phase: Phase) -> bool:
-    """A phase an object's part of the run ends in."""
-    return phase in (Phase.REACHED, Phase.OFF_ARRAY, Phase.NO_PATH)
