@@ -35,7 +35,7 @@ import json
 import math
 import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -44,11 +44,18 @@ import numpy.typing as npt
 from firmware_proto.session import HostSession
 from sim.physics import ObjectKind, ObjectSpec, SurfacePhysics, object_spec
 from sim.physics.backends import PHYSICS_BACKENDS, make_physics
-from sim.run_spec import check_physics, check_timeout, sized_geometry, with_phi_meaning
+from sim.run_spec import (
+    check_physics,
+    check_timeout,
+    ground_truth_tracker,
+    sized_geometry,
+    surface_loop,
+    virtual_array,
+    with_phi_meaning,
+)
 from sim.run_watch import RunParts, RunWatcher, WatchedObject
 from sim.surface_loop import ClosedLoopError, SurfaceLoop
-from sim.tracking import GroundTruthTracker
-from sim.virtual_array import VirtualArray, VirtualArrayConfig
+from sim.virtual_array import VirtualArrayConfig
 from sim.virtual_time import run_virtual
 from tilenet.control import (
     ControllerConfig,
@@ -351,12 +358,12 @@ async def run_closed_loop(
     geom = spec.geometry()
     loop = asyncio.get_running_loop()
     wall0 = time.perf_counter()  # wall time is reported, never used to drive the run
-    base = va_config or VirtualArrayConfig()
-    va = VirtualArray(spec.rows, spec.cols, replace(base, array=geom, seed=spec.seed))
+    va = virtual_array(spec, geom, va_config)
     if physics is None:
         physics = make_physics(spec.physics, geom, seed=spec.seed, **spec.physics_options)
     physics.place_object(spec.object, *spec.start, spec=spec.object_params)
-    surface, tracker = _couple(spec, va, physics)
+    surface = surface_loop(spec, physics, va)
+    tracker = ground_truth_tracker(spec, surface.true_pose, seed=spec.seed)
     log = io.StringIO()
     recorder = RunRecorder(log)
     legs = _Legs(spec, physics, on_progress)
@@ -418,27 +425,6 @@ async def run_closed_loop(
         events=tally.relative_events(legs.t_start),
         record=log.getvalue(),
     )
-
-
-def _couple(
-    spec: SimRunSpec, va: VirtualArray, physics: SurfacePhysics
-) -> tuple[SurfaceLoop, GroundTruthTracker]:
-    """The physics fed with the motors' true poses, and the tracker that watches it."""
-    surface = SurfaceLoop(
-        physics,
-        lambda: va.poses(measured=False),
-        pose_rate_hz=spec.pose_rate_hz,
-        dt=spec.physics_dt,
-        record_hz=spec.record_hz,
-    )
-    tracker = GroundTruthTracker(
-        surface.true_pose,
-        noise_mm=spec.noise_mm,
-        latency_s=spec.latency_s,
-        rate_hz=spec.tracker_hz,
-        seed=spec.seed,
-    )
-    return surface, tracker
 
 
 class _Legs:

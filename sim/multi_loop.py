@@ -45,17 +45,24 @@ import json
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from firmware_proto.session import HostSession
 from sim.multi_checks import RunChecks, check_record
 from sim.physics import ObjectKind, ObjectState, SurfacePhysics, object_spec
 from sim.physics.backends import make_physics
-from sim.run_spec import check_physics, check_timeout, sized_geometry, with_phi_meaning
+from sim.run_spec import (
+    check_physics,
+    check_timeout,
+    ground_truth_tracker,
+    sized_geometry,
+    surface_loop,
+    virtual_array,
+    with_phi_meaning,
+)
 from sim.surface_loop import ClosedLoopError, SurfaceLoop
-from sim.tracking import GroundTruthTracker
-from sim.virtual_array import VirtualArray, VirtualArrayConfig, run_virtual
+from sim.virtual_array import VirtualArrayConfig, run_virtual
 from tilenet.control import (
     ControllerConfig,
     ControllerContext,
@@ -215,11 +222,9 @@ class _Sim:
         assert self.surface is not None
         surface = self.surface
         oid = task.id
-        tracker = GroundTruthTracker(
+        tracker = ground_truth_tracker(
+            self.spec,
             lambda: surface.true_pose_of(oid),
-            noise_mm=self.spec.noise_mm,
-            latency_s=self.spec.latency_s,
-            rate_hz=self.spec.tracker_hz,
             seed=self.spec.seed * 1000 + oid,
             object_id=oid,
         )
@@ -325,8 +330,7 @@ async def run_multi(
     geom = spec.geometry()
     loop = asyncio.get_running_loop()
     wall0 = time.perf_counter()  # reported, never used to drive the run
-    base = va_config or VirtualArrayConfig()
-    va = VirtualArray(spec.rows, spec.cols, replace(base, array=geom, seed=spec.seed))
+    va = virtual_array(spec, geom, va_config)
     if physics is None:
         physics = make_physics(spec.physics, geom, seed=spec.seed)
     log = io.StringIO()
@@ -335,14 +339,7 @@ async def run_multi(
     for task in spec.task.objects:
         if task.arrive_s is None:
             sim.place(task)
-    surface = SurfaceLoop(
-        physics,
-        lambda: va.poses(measured=False),
-        pose_rate_hz=spec.pose_rate_hz,
-        dt=spec.physics_dt,
-        record_hz=spec.record_hz,
-        on_record=sim.on_record,
-    )
+    surface = surface_loop(spec, physics, va, on_record=sim.on_record)
     sim.surface = surface
     async with va, HostSession(va.host, retry=DEFAULT_RETRY) as session:
         client = ArrayClient(session, grid=(spec.rows, spec.cols))
