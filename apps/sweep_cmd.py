@@ -182,3 +182,32 @@ def _finish(args: argparse.Namespace, sweep: Any, report: Any, store: Any) -> in
             f"results {store.path}" + (f", figure {figure}" if figure else "")
         )
     return EXIT_ERRORS if report.errors else EXIT_OK
+
+
+def fleet_paths_figure(record: dict[str, Any], path: Path, title: str) -> Path | None:
+    """Every object's path of one several-object sweep run (a record of
+    :func:`sim.sweep.runner.run_job`) over the array's regions, saved as a PNG at
+    ``path``; None where matplotlib is not installed."""
+    import numpy as np
+
+    from apps.sim_run_figure import FigureUnavailable, Track, plot_trajectories
+    from tilenet.geometry import ArrayGeometry
+    from tilenet.regions import RegionPartition
+
+    rows, cols = record["params"]["array"]
+    part = RegionPartition(ArrayGeometry(rows=rows, cols=cols))
+    objects = {o["id"]: o for o in record["params"]["fleet"]["objects"]}
+    reached = {o["object"]: o["reached"] for o in record["result"]["per_object"]}
+    tracks = [
+        Track(
+            np.asarray(pts, dtype=np.float64).reshape(-1, 2),
+            tuple(objects[int(k)]["start"]),
+            [tuple(objects[int(k)]["target"])],
+            reached.get(int(k), False),
+        )
+        for k, pts in record["result"]["trajectories"].items()
+    ]
+    try:
+        return plot_trajectories(part, tracks, path, title=title, number_targets=False)
+    except FigureUnavailable:  # pragma: no cover - depends on the environment
+        return None

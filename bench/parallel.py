@@ -31,6 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from apps.sweep_cmd import fleet_paths_figure
 from sim.sweep import EngineError, ResultStore, load_sweep, open_engine, run_sweep
 
 SWEEP_FILE = Path(__file__).with_suffix(".toml")
@@ -121,33 +122,6 @@ def figure(rs: Sequence[dict[str, Any]], path: Path) -> Path | None:
     return path
 
 
-def paths_figure(record: dict[str, Any], path: Path, title: str) -> Path | None:
-    """Every object's path of one several-object run over the array's regions."""
-    import numpy as np
-
-    from apps.sim_run_figure import FigureUnavailable, Track, plot_trajectories
-    from tilenet.geometry import ArrayGeometry
-    from tilenet.regions import RegionPartition
-
-    rows_, cols = record["params"]["array"]
-    part = RegionPartition(ArrayGeometry(rows=rows_, cols=cols))
-    objects = {o["id"]: o for o in record["params"]["fleet"]["objects"]}
-    reached = {o["object"]: o["reached"] for o in record["result"]["per_object"]}
-    tracks = [
-        Track(
-            np.asarray(pts, dtype=np.float64).reshape(-1, 2),
-            tuple(objects[int(k)]["start"]),
-            [tuple(objects[int(k)]["target"])],
-            reached.get(int(k), False),
-        )
-        for k, pts in record["result"]["trajectories"].items()
-    ]
-    try:
-        return plot_trajectories(part, tracks, path, title=title, number_targets=False)
-    except FigureUnavailable:  # pragma: no cover - depends on the environment
-        return None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path("out/bench"))
@@ -181,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if big:
         rec = max(big, key=lambda r: (r["params"]["array"][0], r["result"]["objects"]))
         n = rec["params"]["array"][0]
-        paths_figure(
+        fleet_paths_figure(
             rec,
             args.out / "parallel_paths.png",
             f"{rec['result']['objects']} objects in parallel on {n}×{n}: "

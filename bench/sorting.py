@@ -89,31 +89,13 @@ def table(rs: Sequence[dict[str, Any]]) -> str:
 
 
 def paths_figure(record: dict[str, Any], path: Path) -> Path | None:
-    import numpy as np
+    """The run's paths (:func:`apps.sweep_cmd.fleet_paths_figure`), titled with its deliveries."""
+    from apps.sweep_cmd import fleet_paths_figure
 
-    from apps.sim_run_figure import FigureUnavailable, Track, plot_trajectories
-    from tilenet.geometry import ArrayGeometry
-    from tilenet.regions import RegionPartition
-
-    rows_, cols = record["params"]["array"]
-    part = RegionPartition(ArrayGeometry(rows=rows_, cols=cols))
-    objects = {o["id"]: o for o in record["params"]["fleet"]["objects"]}
-    done = {o["object"]: o["reached"] for o in record["result"]["per_object"]}
-    tracks = [
-        Track(
-            np.asarray(pts, dtype=np.float64).reshape(-1, 2),
-            tuple(objects[int(k)]["start"]),
-            [tuple(objects[int(k)]["target"])],
-            done.get(int(k), False),
-        )
-        for k, pts in record["result"]["trajectories"].items()
-    ]
     x = row(record)
+    rows_, cols = record["params"]["array"]
     title = f"sorting on {rows_}×{cols}, {x['mode']}: {x['delivered']}/{x['objects']} delivered"
-    try:
-        return plot_trajectories(part, tracks, path, title=title, number_targets=False)
-    except FigureUnavailable:  # pragma: no cover - depends on the environment
-        return None
+    return fleet_paths_figure(record, path, title)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
