@@ -32,6 +32,7 @@ from tilenet.control import (
     make_controller,
     paper_controller,
 )
+from tilenet.control.interface import final_reason
 from tilenet.geometry import ArrayGeometry
 from tilenet.planning import ImposedPathError
 from tilenet.regions import RegionId, RegionPartition
@@ -317,3 +318,12 @@ def test_an_imposed_route_must_fit_the_array_and_the_object() -> None:
     ctl.planner.set_blocked({N_STRIP})
     with pytest.raises(ImposedPathError, match=r"not TILE\(0,0\) → INTER_TILE"):
         ctl.follow((T00, N_STRIP, T01), 0.6)
+
+
+def test_final_reason_names_only_the_final_phases() -> None:
+    ctl = Controller(RegionPartition(GEOM), TILE11)
+    assert final_reason(ctl, Phase.REACHED) == f"reached target {ctl.target} mm"
+    assert final_reason(ctl, Phase.OFF_ARRAY) == "the object left the array"
+    assert final_reason(ctl, Phase.NO_PATH) == str(ctl.no_path)
+    for phase in set(Phase) - {Phase.REACHED, Phase.OFF_ARRAY, Phase.NO_PATH}:
+        assert final_reason(ctl, phase) is None, phase

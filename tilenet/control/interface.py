@@ -69,6 +69,7 @@ __all__ = [
     "ControllerFactory",
     "MoveGate",
     "ObjectController",
+    "final_reason",
 ]
 
 #: ``gate(current, next) -> granted``: may the object be moved from region
@@ -172,3 +173,15 @@ class ObjectController(Protocol):
 
 #: Builds one object's controller from its context.
 ControllerFactory = Callable[[ControllerContext], ObjectController]
+
+
+def final_reason(controller: ObjectController, phase: Phase) -> str | None:
+    """Why ``controller``'s part of the run ended in ``phase``, for people, when
+    that is a final phase (reached, off the array, no path); None for any other."""
+    if phase is Phase.REACHED:
+        return f"reached target {controller.target} mm"
+    if phase is Phase.OFF_ARRAY:
+        return "the object left the array"
+    if phase is Phase.NO_PATH:
+        return str(controller.no_path)
+    return None

@@ -50,7 +50,7 @@ from typing import Literal
 
 from tilenet.control.commands import CommandSet, compose
 from tilenet.control.config import ControllerConfig
-from tilenet.control.interface import ObjectController
+from tilenet.control.interface import ObjectController, final_reason
 from tilenet.control.phases import Phase, StepResult
 from tilenet.cooperative import Agent, CooperativePlan, footprint, plan_cooperative
 from tilenet.coordinator.array_runtime import ArrayRuntime
@@ -564,12 +564,9 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
                 phase_name = Phase.REACHED.value
         else:
             phase_name = phase.value
-            if phase is Phase.REACHED:
-                reason = f"reached target {ctl.target} mm"
-            elif phase is Phase.OFF_ARRAY:
-                reason = "the object left the array"
-            elif phase is Phase.NO_PATH:
-                reason = str(ctl.no_path)
+            final = final_reason(ctl, phase)
+            if final is not None:
+                reason = final
             elif timed_out:
                 reason = f"time limit: still {phase.value}"
             else:

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tilenet.aliases import TileIndex
-from tilenet.control.interface import ObjectController
+from tilenet.control.interface import ObjectController, final_reason
 from tilenet.control.phases import Phase, StepResult
 from tilenet.coordinator.array_runtime import ArrayRuntime
 from tilenet.coordinator.events import EventKind, EventSink
@@ -155,12 +155,9 @@ class Coordinator(ArrayRuntime[StepResult, RunOutcome]):
 
     def _outcome(self, elapsed: float, timed_out: bool) -> RunOutcome:
         phase = self.controller.phase
-        if phase is Phase.REACHED:
-            reason = f"reached target {self.controller.target} mm"
-        elif phase is Phase.OFF_ARRAY:
-            reason = "the object left the array"
-        elif phase is Phase.NO_PATH:
-            reason = str(self.controller.no_path)
+        final = final_reason(self.controller, phase)
+        if final is not None:
+            reason = final
         elif self._tracker_ended:
             reason = f"the tracker ended ({self.tracker.name}) while {phase.value}"
         elif timed_out:
