@@ -471,7 +471,7 @@ class Controller:
         moving_for = now - self.phase_since
         if self.phase is Phase.MOVING and moving_for >= self.config.stuck_s:
             self._fire(Event.STUCK, now, f"{moving_for:.2f} s moving in {current}")
-        return self._transition_commands(current, nxt, vibrate=self.phase is Phase.VIBRATING)
+        return self.transition_commands(current, nxt, vibrate=self.phase is Phase.VIBRATING)
 
     def _reached(self, now: float, xy: tuple[float, float], goal: tuple[float, float]) -> bool:
         d = math.hypot(goal[0] - xy[0], goal[1] - xy[1])
@@ -505,11 +505,6 @@ class Controller:
             self._waiting[region] = cached
         return cached
 
-    def _transition_commands(
-        self, current: RegionId, nxt: RegionId, *, vibrate: bool
-    ) -> CommandSet:
-        return self.transition_commands(current, nxt, vibrate=vibrate)
-
     def transition_commands(self, current: RegionId, nxt: RegionId, *, vibrate: bool) -> CommandSet:
         """Every tile's command for moving the object from ``current`` into ``nxt``
         (rule 3; vibrating about those poses after ``stuck_s``, rule 4). Cached per
@@ -527,12 +522,16 @@ class Controller:
             return moves
         vib = self._vibrations.get(key)
         if vib is None:
-            cfg = self.config
-            vib = moves.vibrating(
-                cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz, label=f"vibrate {current}→{nxt}"
-            )
-            self._vibrations[key] = vib
+            vib = self._vibrations[key] = self.vibrating(moves)
         return vib
+
+    def vibrating(self, moves: CommandSet) -> CommandSet:
+        """``moves`` vibrating about its poses (rule 4: r ± ``vibrate_amplitude_mm``
+        at ``vibrate_frequency_hz``), labelled ``vibrate <its label>``."""
+        cfg = self.config
+        return moves.vibrating(
+            cfg.vibrate_amplitude_mm, cfg.vibrate_frequency_hz, label=f"vibrate {moves.label}"
+        )
 
     # -- state -----------------------------------------------------------------------------
 

@@ -50,12 +50,12 @@ from typing import Literal
 
 from tilenet.control.commands import CommandSet, compose
 from tilenet.control.config import ControllerConfig
-from tilenet.control.interface import ObjectController
+from tilenet.control.interface import ObjectController, final_reason
 from tilenet.control.phases import Phase, StepResult
 from tilenet.cooperative import Agent, CooperativePlan, footprint, plan_cooperative
 from tilenet.coordinator.array_runtime import ArrayRuntime
 from tilenet.coordinator.events import EventKind, EventSink
-from tilenet.coordinator.fleet_outcome import FleetOutcome, FleetStep, ObjectOutcome, is_final
+from tilenet.coordinator.fleet_outcome import FleetOutcome, FleetStep, ObjectOutcome
 from tilenet.coordinator.recording import Recorder
 from tilenet.coordinator.reservations import Decision, Reservations
 from tilenet.coordinator.step_events import emit_step
@@ -244,7 +244,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         done = (
             not self.expect_more
             and bool(self._objects)
-            and all(o.result is not None and is_final(o.result.state.phase) for o in live)
+            and all(o.result is not None and o.result.done for o in live)
         )
         return FleetStep(commands, results, done)
 
@@ -255,13 +255,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         for obj in self._objects.values():
             if obj.retired is None:
                 blocked |= obj.controller.set_faults(self.dead, self.dead_links, now=now)
-        self.events.emit(
-            EventKind.PLANNING_AROUND,
-            now,
-            dead=[list(t) for t in sorted(self.dead)],
-            dead_links=[[list(a), list(b)] for a, b in sorted(self.dead_links)],
-            blocked=sorted(str(r) for r in blocked),
-        )
+        self._planning_around(blocked, now)
         self._want_plan("faults")
 
     def _step(self, obj: _Object, now: float) -> StepResult:
@@ -277,7 +271,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
         )
         obj.result = res
         self._settle(obj, res, now)
-        if is_final(res.state.phase):
+        if res.done:
             if obj.finished_at is None:
                 obj.finished_at = now
         else:
@@ -339,7 +333,7 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
             obj = self._objects.get(oid)
             if obj is None or obj.retired is not None or obj.result is None:
                 continue
-            if not is_final(obj.result.state.phase):
+            if not obj.result.done:
                 return oid
         return None
 
@@ -570,12 +564,9 @@ class FleetCoordinator(ArrayRuntime[FleetStep, FleetOutcome]):
                 phase_name = Phase.REACHED.value
         else:
             phase_name = phase.value
-            if phase is Phase.REACHED:
-                reason = f"reached target {ctl.target} mm"
-            elif phase is Phase.OFF_ARRAY:
-                reason = "the object left the array"
-            elif phase is Phase.NO_PATH:
-                reason = str(ctl.no_path)
+            final = final_reason(ctl, phase)
+            if final is not None:
+                reason = final
             elif timed_out:
                 reason = f"time limit: still {phase.value}"
             else:

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tilenet.aliases import TileIndex
-from tilenet.control.interface import ObjectController
+from tilenet.control.interface import ObjectController, final_reason
 from tilenet.control.phases import Phase, StepResult
 from tilenet.coordinator.array_runtime import ArrayRuntime
 from tilenet.coordinator.events import EventKind, EventSink
@@ -155,12 +155,9 @@ class Coordinator(ArrayRuntime[StepResult, RunOutcome]):
 
     def _outcome(self, elapsed: float, timed_out: bool) -> RunOutcome:
         phase = self.controller.phase
-        if phase is Phase.REACHED:
-            reason = f"reached target {self.controller.target} mm"
-        elif phase is Phase.OFF_ARRAY:
-            reason = "the object left the array"
-        elif phase is Phase.NO_PATH:
-            reason = str(self.controller.no_path)
+        final = final_reason(self.controller, phase)
+        if final is not None:
+            reason = final
         elif self._tracker_ended:
             reason = f"the tracker ended ({self.tracker.name}) while {phase.value}"
         elif timed_out:
@@ -190,14 +187,7 @@ class Coordinator(ArrayRuntime[StepResult, RunOutcome]):
         """One controller step at loop time ``now`` (no I/O); emits what it did."""
         ctl = self.controller
         if self.liveness.take_changed():
-            blocked = ctl.set_faults(self.dead, self.dead_links, now=now)
-            self.events.emit(
-                EventKind.PLANNING_AROUND,
-                now,
-                dead=[list(t) for t in sorted(self.dead)],
-                dead_links=[[list(a), list(b)] for a, b in sorted(self.dead_links)],
-                blocked=sorted(str(r) for r in blocked),
-            )
+            self._planning_around(ctl.set_faults(self.dead, self.dead_links, now=now), now)
         sample = self.tracker.latest()
         tracking = self.tracker.state(now)
         result = ctl.step(now, sample, tracking)
