@@ -115,15 +115,20 @@ def run_async(main: Callable[[], Coroutine[Any, Any, T]], *, virtual: bool = Fal
 
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[list[int]]:
-    """For synchronous work that runs its own loop: SIGTERM raises KeyboardInterrupt
-    as Ctrl-C does, so the same ``except KeyboardInterrupt`` clean-up runs. Yields
-    the list the signal numbers received are appended to (SIGINT: none — Python's
-    own handler raises it)."""
+    """For synchronous work that runs its own loop: SIGTERM is delivered as Ctrl-C
+    (SIGINT), so it goes the same way — through :class:`asyncio.Runner`'s handler
+    (cancel the main task, then KeyboardInterrupt) when one runs, else Python's own
+    — and the same ``except KeyboardInterrupt`` clean-up runs. Yields the list the
+    signal numbers received are appended to (SIGINT: none)."""
     received: list[int] = []
 
     def handler(signum: int, frame: FrameType | None) -> None:
         received.append(signum)
-        raise KeyboardInterrupt
+        on_sigint = signal.getsignal(signal.SIGINT)
+        if callable(on_sigint):  # asyncio.Runner's, or Python's default_int_handler
+            on_sigint(signal.SIGINT, frame)
+        else:  # SIGINT ignored (a background job of a shell): stop all the same
+            raise KeyboardInterrupt
 
     try:
         previous = signal.signal(signal.SIGTERM, handler)

@@ -84,7 +84,8 @@ def test_ctrl_c_and_sigterm_on_run_say_what_they_did(
     assert said == [f"tilenet run: stopped ({name}); 4 of 4 tiles left in safe hold"]
 
 
-def test_ctrl_c_on_conformance_holds_every_tile() -> None:
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_on_conformance_holds_every_tile(signum: signal.Signals, code: int) -> None:
     with ServedArray("--array", "2x2", "--duration", "300") as served:
         suite = popen("conformance", "--port", served.port)
         assert suite.stdout is not None
@@ -93,9 +94,9 @@ def test_ctrl_c_on_conformance_holds_every_tile() -> None:
             ran += line.startswith(("PASS", "FAIL", "SKIP", "ERROR"))
             if ran == 4:
                 break
-        suite.send_signal(signal.SIGINT)
+        suite.send_signal(signum)
         _, err = suite.communicate(timeout=60)
         after = tilenet("array", "--port", served.port, "state", "--json")
-    assert suite.returncode == 130
-    assert err == "tilenet conformance: stopped (SIGINT); Hold broadcast to every tile\n"
+    assert suite.returncode == code
+    assert err == f"tilenet conformance: stopped ({signum.name}); Hold broadcast to every tile\n"
     assert {s["mode"] for s in json.loads(after.stdout)} == {"SAFE_HOLD"}

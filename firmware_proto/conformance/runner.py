@@ -202,23 +202,18 @@ def run_suite_sync(
     *,
     on_result: Callable[[CaseResult], None] | None = None,
 ) -> SuiteResult:
-    """:func:`run_suite` on a loop of its own, chosen by :func:`new_event_loop`."""
-    loop = new_event_loop(options)
-    task = loop.create_task(run_suite(options, cases, on_result=on_result))
-    try:
-        suite = loop.run_until_complete(task)
-        suite.virtual_time = not options.realtime
-        return suite
-    finally:
-        # Interrupted (KeyboardInterrupt out of the loop): cancel the suite and let it
-        # unwind — its endpoint closes its link — before the loop closes, so no
-        # half-run task or async generator is left behind.
-        if not task.done():
-            task.cancel()
-            with contextlib.suppress(BaseException):
-                loop.run_until_complete(task)
-        loop.run_until_complete(loop.shutdown_asyncgens())
-        loop.close()
+    """:func:`run_suite` on a loop of its own, chosen by :func:`new_event_loop`.
+
+    Run by :class:`asyncio.Runner`, as ``asyncio.run`` runs a program: Ctrl-C
+    cancels the suite's task (it unwinds, and its endpoint closes its link) and
+    then raises KeyboardInterrupt here. Never a KeyboardInterrupt raised at an
+    arbitrary point of the loop — inside a transport's write it broke the link
+    and failed every case left.
+    """
+    with asyncio.Runner(loop_factory=lambda: new_event_loop(options)) as runner:
+        suite = runner.run(run_suite(options, cases, on_result=on_result))
+    suite.virtual_time = not options.realtime
+    return suite
 
 
 class SuiteDriver:
