@@ -31,7 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from apps.cli import UsageError
+from apps.cli import UsageError, first_exception
 from apps.logs import configure_logging
 from apps.objects_args import fleet_task
 
@@ -210,10 +210,10 @@ def run_real(args: argparse.Namespace, parse_array: Callable[[str], Any]) -> int
         print("tilenet run: stopped (SIGTERM); tiles left in safe hold", file=sys.stderr)
         return 143
     except Exception as exc:
-        known = [e for e in _leaves(exc) if isinstance(e, _unreachable())]
-        if not known:
+        known = first_exception(exc, _unreachable())
+        if known is None:
             raise
-        print(f"tilenet run: error: {known[0]}", file=sys.stderr)
+        print(f"tilenet run: error: {known}", file=sys.stderr)
         return EXIT_UNREACHABLE
 
 
@@ -235,12 +235,6 @@ def _unreachable() -> tuple[type[BaseException], ...]:
     from tilenet.tracking import TrackingError
 
     return (LinkError, SessionError, TrackingError, TimeoutError, OSError)
-
-
-def _leaves(exc: BaseException) -> list[BaseException]:
-    if not isinstance(exc, BaseExceptionGroup):
-        return [exc]
-    return [leaf for inner in exc.exceptions for leaf in _leaves(inner)]
 
 
 def _contexts(task: Any, geometry: Any, config: Any) -> list[tuple[Any, Any]]:

@@ -400,15 +400,9 @@ async def run_closed_loop(
         # Set the array up before the object is let go: enumeration and discovery
         # take a second of loop time in which the tiles stay neutral anyway.
         await coord.setup()
-        async with asyncio.TaskGroup() as tg:
-            surface.start()
-            legs.t_start = surface.t0
-            feeder = tg.create_task(surface.run(), name="surface physics")
-            try:
-                async with tracker:
-                    await legs.run(coord)
-            finally:
-                feeder.cancel()
+        async with surface.feeding() as t0, tracker:
+            legs.t_start = t0
+            await legs.run(coord)
         end = loop.time()
         surface.advance(end)
     final = physics.object_state().position

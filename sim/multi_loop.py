@@ -355,18 +355,13 @@ async def run_multi(
         )
         sim.fleet = fleet
         await fleet.setup()
-        async with sim.stack, asyncio.TaskGroup() as tg:
-            surface.start()
-            sim.t0 = surface.t0
-            feeder = tg.create_task(surface.run(), name="surface physics")
-            try:
-                for task in spec.task.objects:
-                    if task.arrive_s is None:
-                        await sim.add(task, loop.time())
-                fleet.expect_more = bool(sim.pending)
-                outcome = await fleet.run(max_time_s=spec.timeout_s)
-            finally:
-                feeder.cancel()
+        async with sim.stack, surface.feeding() as t0:
+            sim.t0 = t0
+            for task in spec.task.objects:
+                if task.arrive_s is None:
+                    await sim.add(task, loop.time())
+            fleet.expect_more = bool(sim.pending)
+            outcome = await fleet.run(max_time_s=spec.timeout_s)
         end = loop.time()
         surface.advance(end)
     recorder.close()
